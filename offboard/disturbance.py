@@ -22,8 +22,7 @@ from typing import Protocol
 
 import numpy as np
 
-from offboard.issgpr import (ISSGPR, feature_rates_pv, feature_rates_pv_yaw, features_pv,
-                             features_pv_yaw)
+from offboard.issgpr import ISSGPR, feature_rates_pv_yaw, features_pv, features_pv_yaw
 
 _Z3 = np.zeros(3)
 
@@ -124,28 +123,29 @@ class LearnedDisturbance:
                 if self.model.update(xi, y):
                     self.trained += 1
                     self.last_y = y
-        # predict at this pose
+        # predict at this pose: the features' sines and cosines once (ISSGPR.jet)
         xi = self._xi(p_w, v_w, psi)
-        f, _, _ = self.model.predict(xi)
+        jet = self.model.jet(xi)
+        f = jet.f
         if not self.dynamics or u is None:
             self.out = (f, _Z3, _Z3)
             return
-        w_w = R @ (np.asarray(omega_b, float) if omega_b is not None else _Z3)
-        z_dot = np.cross(w_w, z)
+        wx, wy, wz = R @ (np.asarray(omega_b, float) if omega_b is not None else _Z3)
+        z0, z1, z2 = z
+        z_dot = np.array([wy * z2 - wz * z1, wz * z0 - wx * z2, wx * z1 - wy * z0])   # omega_w x z
         a = u * z + self.g + f
-        psi_dot = float(w_w[2])
+        psi_dot = float(wz)
         if self.yaw:
             xd, _ = feature_rates_pv_yaw(v_w, a, _Z3, psi, psi_dot, 0.0)
         else:
-            xd, _ = feature_rates_pv(v_w, a, _Z3)
-        _, f_dot, _ = self.model.predict(xi, xd)
+            xd = features_pv(v_w, a)
+        f_dot = jet.rate(xd)
         j = (u_dot or 0.0) * z + u * z_dot + f_dot
         if self.yaw:
-            xd, xdd = feature_rates_pv_yaw(v_w, a, j, psi, psi_dot, psi_ddot)
+            _, xdd = feature_rates_pv_yaw(v_w, a, j, psi, psi_dot, psi_ddot)
         else:
-            xd, xdd = feature_rates_pv(v_w, a, j)
-        f, f_dot, f_ddot = self.model.predict(xi, xd, xdd)
-        self.out = (f, f_dot, f_ddot)
+            xdd = features_pv(a, j)
+        self.out = (f, f_dot, jet.accel(xdd))
 
     def predict(self):
         return self.out

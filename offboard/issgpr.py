@@ -66,7 +66,7 @@ from scipy.linalg.blas import dtrsv as _dtrsv
 FORMAT_NAME = "quadfl.offboard.issgpr"
 FORMAT_VERSION = 1
 
-__all__ = ["ISSGPR", "features_pv", "features_pv_yaw", "feature_rates_pv", "feature_rates_pv_yaw",
+__all__ = ["ISSGPR", "Jet", "features_pv", "features_pv_yaw", "feature_rates_pv", "feature_rates_pv_yaw",
            "training_target", "FORMAT_VERSION"]
 
 
@@ -353,6 +353,15 @@ class ISSGPR:
         f_ddot = a * (np.concatenate((-sn * r2 - c * r1sq, c * r2 - sn * r1sq), axis=-1) @ W)
         return f, f_dot, f_ddot
 
+    def jet(self, xi) -> "Jet":
+        """The model at one input ``xi`` (shape (d,)), its sines and cosines
+        computed once, for a caller whose ``xi_dot`` depends on ``f`` and whose
+        ``xi_ddot`` depends on ``f_dot`` (the ground: ``a = u z + g + f``,
+        ``j = u_dot z + u z_dot + f_dot``): ``j = model.jet(xi)``, then ``j.f``,
+        ``j.rate(xi_dot)``, ``j.accel(xi_ddot)``. Same numbers as ``predict``
+        with the same arguments, a third of its cost when chained."""
+        return Jet(self, self._check_xi(xi, (self.n_inputs,)))
+
     def jacobian(self, xi) -> np.ndarray:
         """``d f / d xi`` (eq. ``eq:modd1``, times ``sigma_f``).
 
@@ -462,6 +471,39 @@ class ISSGPR:
         model.n_samples_ = int(data["n_samples_"])
         model.n_rejected_ = int(data["n_rejected_"])
         return model
+
+
+class Jet:
+    """``f_e`` and its chained time derivatives at one input (``ISSGPR.jet``;
+    the formulas of ``ISSGPR.predict``, eqs. ``eq:modd1`` and ``eq:modd2``)."""
+
+    __slots__ = ("_model", "_c", "_s", "_r1", "f", "f_dot")
+
+    def __init__(self, model: ISSGPR, xi: np.ndarray):
+        self._model = model
+        s = model.Omega_ @ xi
+        self._c, self._s = np.cos(s), np.sin(s)
+        self._r1 = None
+        self.f = model._scale * (np.concatenate((self._c, self._s)) @ model.W_)
+        self.f_dot = None
+
+    def rate(self, xi_dot) -> np.ndarray:
+        """``f_dot = J xi_dot`` (eq. ``eq:modd1``), shape (n_outputs,)."""
+        m = self._model
+        r1 = self._r1 = m.Omega_ @ m._check_xi(xi_dot, (m.n_inputs,), "xi_dot")
+        self.f_dot = m._scale * (np.concatenate((-self._s * r1, self._c * r1)) @ m.W_)
+        return self.f_dot
+
+    def accel(self, xi_ddot) -> np.ndarray:
+        """``f_ddot = J xi_ddot + xi_dot^T H xi_dot`` (eq. ``eq:modd2``) with the
+        ``xi_dot`` of the last ``rate`` call, shape (n_outputs,)."""
+        m = self._model
+        if self._r1 is None:
+            raise ValueError("Jet.accel needs rate(xi_dot) first (f_ddot = J xi_ddot + xi_dot^T H xi_dot)")
+        r2 = m.Omega_ @ m._check_xi(xi_ddot, (m.n_inputs,), "xi_ddot")
+        r1sq = self._r1 * self._r1
+        c, s = self._c, self._s
+        return m._scale * (np.concatenate((-s * r2 - c * r1sq, c * r2 - s * r1sq)) @ m.W_)
 
 
 # ------------------------------------------------------- paper features ---

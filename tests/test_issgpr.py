@@ -129,6 +129,26 @@ def test_predict_optional_derivatives_and_batches():
     np.testing.assert_allclose(m.hessian(X)[2], m.hessian(X[2]), rtol=1e-13, atol=1e-14)
 
 
+def test_jet_gives_the_numbers_of_predict_and_of_the_jacobian_and_hessian():
+    """``ISSGPR.jet`` (the ground's chained evaluation) is ``predict`` computed
+    once: the same f, f_dot = J xi_dot, f_ddot = J xi_ddot + xi_dot^T H xi_dot."""
+    m = trained_model()
+    X = np.random.default_rng(8).uniform(-1, 1, (3, D))
+    f, fd, fdd = m.predict(X[0], X[1], X[2])
+    jet = m.jet(X[0])
+    np.testing.assert_allclose(jet.f, f, rtol=1e-13, atol=1e-14)
+    with pytest.raises(ValueError, match="rate"):
+        jet.accel(X[2])
+    np.testing.assert_allclose(jet.rate(X[1]), fd, rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(jet.accel(X[2]), fdd, rtol=1e-13, atol=1e-14)
+    J, H = m.jacobian(X[0]), m.hessian(X[0])
+    np.testing.assert_allclose(jet.f_dot, J @ X[1], rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(jet.accel(X[2]), J @ X[2] + np.einsum("mij,i,j->m", H, X[1], X[1]),
+                               rtol=1e-12, atol=1e-13)
+    with pytest.raises(ValueError, match="xi"):
+        m.jet(X)                                 # one input, not a batch
+
+
 def test_untrained_model_predicts_zero():
     f, fd, fdd = ISSGPR().predict(np.ones(D), np.ones(D), np.ones(D))
     assert not f.any() and not fd.any() and not fdd.any()
