@@ -98,6 +98,7 @@ wind:                         # external disturbances on the vehicle (vehicle_si
   fan_speed: 9.0              # m/s at the fan exits (0.5-0.75 m floor fans: 6-10 m/s); ~7 m/s at the centre
   turbulence: 0.15            # turbulence sigma per axis as a fraction of the local mean wind (fan jets: 10-25 %)
   correlation_time: 0.2       # s, turbulence correlation time (eddies of the jet width convected at the wind speed)
+  turbulence_spectrum: dryden # dryden: MIL-HDBK-1797 forms, first-order along the mean flow, second-order across it | first_order: first-order on every world axis
   drag_plane: 0.2             # N s/m, linear rotor drag in the rotor plane (small quadrotors, ~0.3 1/s per unit mass)
   drag_axial: 0.1             # N s/m, linear drag along the thrust axis
   plate_area: 0.05            # m^2, the cardboard plate facing body x (20 x 25 cm); 0: no plate

@@ -132,6 +132,7 @@ class Wind:
     fan_speed: float = _f(rng=(0.0, 50.0))
     turbulence: float = _f(rng=(0.0, 1.0))
     correlation_time: float = _f(rng=(0.001, 100.0))
+    turbulence_spectrum: str = _f(choices=("dryden", "first_order"))
     drag_plane: float = _f(rng=(0.0, 100.0))
     drag_axial: float = _f(rng=(0.0, 100.0))
     plate_area: float = _f(rng=(0.0, 10.0))

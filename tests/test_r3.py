@@ -68,3 +68,29 @@ def test_restarted_ground_picks_up_the_model(tmp_path):
     n1 = ISSGPR.load(model).n_samples_
     fly("r3_weave", tmp_path / "b", overrides=over, quiet=True, plot=False)
     assert ISSGPR.load(model).n_samples_ > n1 > 0
+
+
+def test_settled_after_counts_circuits_until_the_converged_band():
+    from tools.experiments_r3 import settled_after
+    rows = [{"per_circuit_m": [0.17, 0.11, 0.083]}, {"per_circuit_m": [0.07, 0.082, 0.06]},
+            {"per_circuit_m": [0.059, 0.08, 0.075]}]
+    assert settled_after(rows) == 3                        # 0.083 > 0.082: the third circuit is still outside
+    rows[0]["per_circuit_m"][2] = 0.081
+    assert settled_after(rows) == 2
+    rows[0]["per_circuit_m"] = [0.05, 0.09, 0.06]          # an early dip does not count: a later circuit is out
+    assert settled_after(rows) == 2
+    assert settled_after([{"per_circuit_m": []}, {"per_circuit_m": [0.1]}]) is None
+
+
+def test_l1_sweep_flies_the_learner_once_and_averages_seeds(tmp_path):
+    from tools.experiments_r3 import run_sweep
+    s = run_sweep(tmp_path, "l1", [5.0, 20.0], [1, 2], 1, {"duration": 3.0})
+    w0, w1 = s["rows"][0]["weave"], s["rows"][1]["weave"]
+    assert w0["fl+issgpr"] == w1["fl+issgpr"]              # the learner does not depend on omega_c
+    assert not (tmp_path / "l1-20" / "weave" / "seed1" / "fl+issgpr").exists()
+    assert w0["fl+l1"] != w1["fl+l1"]
+    per = w1["per_seed"]
+    assert set(per) == {"seed1", "seed2"}
+    assert w1["fl+l1"] == pytest.approx((per["seed1"]["fl+l1"] + per["seed2"]["fl+l1"]) / 2)
+    assert w1["reduction_vs_l1"] == pytest.approx(1 - w1["fl+issgpr"] / w1["fl+l1"])
+    assert (tmp_path / "sweep_l1.json").exists() and (tmp_path / "sweep_l1.png").exists()

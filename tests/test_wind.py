@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from mavlink_dialect.config import load_config
-from vehicle_sil.wind import (FanField, FanJet, GaussMarkov3, NoWind, WindDisturbance, WindParams,
-                              _benchmark, default_wind_params, make_disturbance)
+from vehicle_sil.wind import (Dryden3, FanField, FanJet, GaussMarkov3, NoWind, WindDisturbance, WindParams,
+                              _benchmark, default_wind_params, make_disturbance, mean_flow_axis)
 
 CENTRE = (0.0, 0.0, 1.5)
 LEVEL = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
@@ -120,9 +120,9 @@ def test_default_field_gives_6_to_8_m_s_at_the_centre_along_x():
 
 # ---------------------------------------------------------- turbulence ---
 
-def turb_series(dt, n, seed=5, frac=0.15, T=0.2, p=(0.0, 0.0, 0.0), block=1024):
+def turb_series(dt, n, seed=5, frac=0.15, T=0.2, p=(0.0, 0.0, 0.0), block=1024, form="first_order"):
     prm = WindParams(fans=(uniform(),), turb_fraction=frac, turb_floor=0.1, turb_T=T, dt=dt,
-                     turb_block=block)
+                     turb_block=block, turb_form=form)
     d = WindDisturbance(prm, np.random.default_rng(seed))
     out = np.empty((n, 3))
     for i in range(n):
@@ -151,6 +151,67 @@ def test_turbulence_variance_and_correlation_do_not_depend_on_dt(dt, n):
     assert abs(np.corrcoef(x[:, 0], x[:, 1])[0, 1]) < 0.1
 
 
+@pytest.mark.parametrize("dt, n", [(0.002, 200_000), (0.05, 40_000)])     # 400 s and 2000 s
+def test_dryden_variance_and_correlations_do_not_depend_on_dt(dt, n):
+    """The default form: each component has the sigma^2 asked for at both steps;
+    along the flow (x) the autocorrelation is exp(-lag/T), across it (y, z)
+    (1 - lag/(2T)) exp(-lag/T), zero at lag 2T where the first-order form has 0.135."""
+    x, d = turb_series(dt, n, form="dryden")
+    assert isinstance(d._turb, Dryden3)
+    sigma = 0.15 * 6.0
+    var = x.var(axis=0)
+    assert var.mean() == pytest.approx(sigma ** 2, rel=0.10)
+    assert np.all(np.abs(var / sigma ** 2 - 1.0) < 0.18)
+    assert np.all(np.abs(x.mean(axis=0)) < 0.1 * sigma)
+    T = 0.2
+    for lag_s in (0.1, 0.2, 0.4):
+        lag = int(round(lag_s / dt))
+        rho = [np.corrcoef(x[:-lag, k], x[lag:, k])[0, 1] for k in range(3)]
+        assert rho[0] == pytest.approx(math.exp(-lag_s / T), abs=0.06)
+        lat = (1.0 - lag_s / (2 * T)) * math.exp(-lag_s / T)
+        assert np.mean(rho[1:]) == pytest.approx(lat, abs=0.05)
+    assert abs(np.corrcoef(x[:, 0], x[:, 1])[0, 1]) < 0.1
+
+
+@pytest.mark.parametrize("T, dt", [(0.2, 0.002), (0.2, 0.05), (0.05, 0.2), (3.0, 0.01)])
+def test_dryden_step_is_the_exact_discretisation(T, dt):
+    """The transverse step keeps the stationary covariance P = diag(T^3/4, T/4)
+    exactly (P = Phi P Phi^T + L L^T), and C P C^T = 1; Phi is exp(A dt) (checked
+    against a Taylor series)."""
+    g = Dryden3(T, dt, np.random.default_rng(0))
+    Phi = np.array(g.phi).reshape(2, 2)
+    L = np.array(g.lq).reshape(2, 2)
+    P = np.diag([T ** 3 / 4, T / 4])
+    np.testing.assert_allclose(Phi @ P @ Phi.T + L @ L.T, P, rtol=1e-10, atol=1e-14 * T ** 3)
+    c = np.array(g.c)
+    assert c @ P @ c == pytest.approx(1.0, rel=1e-12)
+    A = np.array([[0.0, 1.0], [-1.0 / T ** 2, -2.0 / T]]) * dt
+    E, term = np.eye(2), np.eye(2)
+    for k in range(1, 40):
+        term = term @ A / k
+        E = E + term
+    np.testing.assert_allclose(Phi, E, rtol=1e-9, atol=1e-12)
+    assert g.a ** 2 + g.b ** 2 == pytest.approx(1.0)
+
+
+def test_dryden_axes_follow_the_mean_flow():
+    fans = default_wind_params().fans
+    assert mean_flow_axis(fans) == pytest.approx((1.0, 0.0, 0.0))
+    assert mean_flow_axis(()) == (1.0, 0.0, 0.0)
+    g = Dryden3(0.2, 0.002, np.random.default_rng(0), n_w=(0.0, 1.0, 0.0))
+    cols = np.array(g.axes).reshape(3, 3)
+    np.testing.assert_allclose(cols.T @ cols, np.eye(3), atol=1e-15)
+    np.testing.assert_allclose(cols[:, 0], (0.0, 1.0, 0.0))
+    # a flow along y: the longitudinal (first-order) component is the y one
+    x = np.array([g.step() for _ in range(100_000)])
+    lag = 100                                               # 0.2 s = T
+    rho = [np.corrcoef(x[:-lag, k], x[lag:, k])[0, 1] for k in range(3)]
+    assert rho[1] == pytest.approx(math.exp(-1.0), abs=0.06)
+    assert max(rho[0], rho[2]) < 0.27
+    with pytest.raises(ValueError, match="turb_form"):
+        WindParams(turb_form="karman")
+
+
 def test_turbulence_follows_local_wind_and_has_a_floor():
     prm = replace(default_wind_params(dt=0.002), turb_floor=0.1)
     d = WindDisturbance(prm, np.random.default_rng(3))
@@ -177,13 +238,14 @@ def test_gauss_markov_exact_discretisation():
 
 
 def test_seeded_reproducibility_and_block_size_independence():
-    a, _ = turb_series(0.002, 3000, seed=11)
-    b, _ = turb_series(0.002, 3000, seed=11)
-    c, _ = turb_series(0.002, 3000, seed=12)
-    e, _ = turb_series(0.002, 3000, seed=11, block=7)      # blocks of 7 rows: the same stream
-    assert np.array_equal(a, b)
-    assert np.allclose(a, e, rtol=0, atol=1e-15)
-    assert not np.allclose(a, c)
+    for form in ("first_order", "dryden"):
+        a, _ = turb_series(0.002, 3000, seed=11, form=form)
+        b, _ = turb_series(0.002, 3000, seed=11, form=form)
+        c, _ = turb_series(0.002, 3000, seed=12, form=form)
+        e, _ = turb_series(0.002, 3000, seed=11, block=7, form=form)   # blocks of 7 rows: the same stream
+        assert np.array_equal(a, b)
+        assert np.allclose(a, e, rtol=0, atol=1e-15)
+        assert not np.allclose(a, c)
     # make_disturbance: the stream of cfg.seed (child seed_stream), or the injected rng
     cfg = load_config("hover")
     prm = default_wind_params()

@@ -137,6 +137,23 @@ def _key(kind):
     return "mean_error_m" if kind == "weave" else "mean_speed_m_s"
 
 
+def settled_after(rows: list) -> int | None:
+    """How many circuits the learner needs before every later circuit's mean
+    error lies inside the band of the converged trials (2 on): the first
+    circuit index ``k`` (counted over all trials) from which no circuit exceeds
+    the largest per-circuit error of trials 2 on. ``2`` reads "settled within
+    two circuits". ``None`` without a whole circuit in trial 1."""
+    first = rows[0]["per_circuit_m"]
+    band = [c for r in rows[1:] for c in r["per_circuit_m"]]
+    if not first or not band:
+        return None
+    hi = max(band)
+    k = len(first)
+    while k > 0 and first[k - 1] <= hi:
+        k -= 1
+    return k
+
+
 def summarize_r3(kind: str, res: dict, trials: int) -> dict:
     """Converged figures (trials 2 on), ratios against fl+l1, per seed."""
     key = _key(kind)
@@ -149,6 +166,10 @@ def summarize_r3(kind: str, res: dict, trials: int) -> dict:
             d["reduction_vs_l1"] = 1.0 - conv["fl+issgpr"] / conv["fl+l1"]
         if kind == "weave":
             d["per_circuit"] = {s: [c for r in rows for c in r["per_circuit_m"]] for s, rows in strats.items()}
+            d["settled_after_circuits"] = {s: settled_after(rows) for s, rows in strats.items()
+                                           if "issgpr" in s and len(rows) > 1}
+        if kind == "yaw" and {"fl+issgpr", "fl+issgpr-nodyn", "fl+l1"} <= conv.keys():
+            d["ordering_holds"] = bool(conv["fl+issgpr"] < conv["fl+issgpr-nodyn"] < conv["fl+l1"])
         out["per_seed"][seed] = d
     return out
 
@@ -164,6 +185,10 @@ def print_r3(summary: dict, out: Path) -> None:
             print(f"  {s:<16} {trial_txt}   converged {d['converged'][s] * 1000:7.1f}")
         if "reduction_vs_l1" in d:
             print(f"  fl+issgpr vs fl+l1: {d['reduction_vs_l1'] * 100:.1f} % lower")
+        for s, k in d.get("settled_after_circuits", {}).items():
+            print(f"  {s}: per-circuit error inside the converged trials' band after {k} circuit(s)")
+        if "ordering_holds" in d:
+            print(f"  fl+issgpr < fl+issgpr-nodyn < fl+l1: {'holds' if d['ordering_holds'] else 'does not hold'}")
     print(f"files: {out}/ (summary.json, figures, seed<S>/<strategy>/trial<k>/)")
 
 
@@ -251,23 +276,34 @@ def plot_r3(out: Path, summary: dict) -> list[Path]:
 
 # ---------------------------------------------------------------- sweep ---
 
-def run_sweep(out: Path, what: str, values, seed: int, trials: int, overrides: dict,
+def run_sweep(out: Path, what: str, values, seeds, trials: int, overrides: dict,
               clock: str = "lockstep") -> dict:
-    """Both ratios (weave error, yaw speed: 1 - fl+issgpr / fl+l1, converged)
-    against turbulence intensity or the L1 bandwidth."""
+    """Both ratios (weave error, yaw speed: 1 - fl+issgpr / fl+l1, converged,
+    each strategy's figure the mean over ``seeds``) against turbulence
+    intensity or the L1 bandwidth. The learner does not depend on the L1
+    bandwidth: an ``l1`` sweep flies ``fl+issgpr`` once per seed and kind."""
+    seeds = [seeds] if isinstance(seeds, int) else list(seeds)
     rows = []
+    ml_once: dict = {}
     for v in values:
         over = (_merge(overrides, {"wind": {"turbulence": v}}) if what == "turbulence"
                 else _merge(overrides, {"l1": {"omega_c": v}}))
-        row = {"value": v}
+        row: dict = {"value": v}
         for kind in ("weave", "yaw"):
             _say(f"r3-sweep {what} = {v:g}: {kind}")
-            s = run_r3(kind, out / f"{what}-{v:g}" / kind, ("fl+l1", "fl+issgpr"), [seed], trials, over,
-                       clock, progress=False)
-            d = s["per_seed"][f"seed{seed}"]
-            row[kind] = {"reduction_vs_l1": d["reduction_vs_l1"], **d["converged"]}
+            strategies = ("fl+l1",) if what == "l1" and kind in ml_once else ("fl+l1", "fl+issgpr")
+            s = run_r3(kind, out / f"{what}-{v:g}" / kind, strategies, seeds, trials, over, clock,
+                       progress=False)
+            conv = {st: [s["per_seed"][f"seed{sd}"]["converged"][st] for sd in seeds] for st in strategies}
+            if what == "l1":
+                conv.setdefault("fl+issgpr", ml_once.get(kind))
+                ml_once.setdefault(kind, conv["fl+issgpr"])
+            l1, ml = float(np.mean(conv["fl+l1"])), float(np.mean(conv["fl+issgpr"]))
+            row[kind] = {"fl+l1": l1, "fl+issgpr": ml, "reduction_vs_l1": 1.0 - ml / l1,
+                         "per_seed": {f"seed{sd}": {"fl+l1": a, "fl+issgpr": b, "reduction_vs_l1": 1.0 - b / a}
+                                      for sd, a, b in zip(seeds, conv["fl+l1"], conv["fl+issgpr"])}}
         rows.append(row)
-    summary = {"experiment": "r3-sweep", "what": what, "seed": seed, "trials": trials, "rows": rows}
+    summary = {"experiment": "r3-sweep", "what": what, "seeds": seeds, "trials": trials, "rows": rows}
     (out / f"sweep_{what}.json").write_text(json.dumps(summary, indent=1))
     import matplotlib
     matplotlib.use("Agg")
@@ -287,7 +323,9 @@ def run_sweep(out: Path, what: str, values, seed: int, trials: int, overrides: d
 
 
 def print_sweep(s: dict, out: Path) -> None:
-    print(f"\nr3-sweep over {s['what']} (seed {s['seed']}, {s['trials']} trials, converged = trials 2 on)")
+    seeds = ", ".join(str(x) for x in s["seeds"])
+    print(f"\nr3-sweep over {s['what']} (seeds {seeds}: the mean of their converged figures; "
+          f"{s['trials']} trials, converged = trials 2 on)")
     print(f"{'value':>8} {'weave l1 mm':>12} {'weave ml mm':>12} {'weave cut':>10} {'yaw l1 mm/s':>12} "
           f"{'yaw ml mm/s':>12} {'yaw cut':>8}")
     for r in s["rows"]:
@@ -295,4 +333,8 @@ def print_sweep(s: dict, out: Path) -> None:
         print(f"{r['value']:>8g} {w['fl+l1'] * 1000:12.1f} {w['fl+issgpr'] * 1000:12.1f} "
               f"{w['reduction_vs_l1'] * 100:9.1f}% {y['fl+l1'] * 1000:12.1f} {y['fl+issgpr'] * 1000:12.1f} "
               f"{y['reduction_vs_l1'] * 100:7.1f}%")
+        if len(s["seeds"]) > 1:
+            per = "  ".join(f"{sd}: weave {w['per_seed'][sd]['reduction_vs_l1'] * 100:.1f} %, "
+                            f"yaw {y['per_seed'][sd]['reduction_vs_l1'] * 100:.1f} %" for sd in w["per_seed"])
+            print(f"{'':>8}   per seed: {per}")
     print(f"files: {out}/sweep_{s['what']}.json, sweep_{s['what']}.png")

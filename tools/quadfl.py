@@ -188,13 +188,13 @@ def _r3(args, out: Path, over: dict) -> int:
     for sc in ("r3_weave", "r3_yaw"):
         load_config(sc, over)                           # validate before flying anything
     if args.name == "r3-sweep":
-        default = "0,0.05,0.15,0.3" if args.what == "turbulence" else "2,5,10,20,40"
+        default = "0,0.05,0.1,0.15,0.2,0.3" if args.what == "turbulence" else "3,5,7,10,15,20,30"
         try:
             values = [float(x) for x in (args.values or default).split(",")]
         except ValueError:
             raise ConfigError(f"--values expects numbers separated by commas, got '{args.values}'") from None
         out.mkdir(parents=True, exist_ok=True)
-        r3.print_sweep(r3.run_sweep(out, args.what, values, seeds[0], args.trials, over, args.clock), out)
+        r3.print_sweep(r3.run_sweep(out, args.what, values, seeds, args.trials, over, args.clock), out)
         return 0
     kind = "weave" if args.name == "r3-weave" else "yaw"
     strategies = r3.WEAVE_STRATEGIES if kind == "weave" else r3.YAW_STRATEGIES
@@ -223,9 +223,10 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     f.add_argument("--quiet", action="store_true")
     add_link_options(f)
-    e = sub.add_parser("experiment", help="reproduce one of the paper's results (r1, r2) or sweep the link")
+    e = sub.add_parser("experiment", help="reproduce one of the paper's results (r1, r2, r3-weave, r3-yaw) or sweep")
     e.add_argument("name", help="r1 (position and yaw step, Fig. 2) | r2 (side steps and thrust delay, Fig. 3) "
-                   "| link-sweep (R1 step over latency x loss)")
+                   "| link-sweep (R1 step over latency x loss) | r3-weave (Figs. 7, 8, 10 top) "
+                   "| r3-yaw (Figs. 9, 10 bottom) | r3-sweep (the R3 ratios against turbulence or the L1 bandwidth)")
     e.add_argument("--plant", help="r1: ideal | rotors (default: the scenario's, ideal); "
                    "r2: ideal, rotors or both (default both)")
     e.add_argument("--tau", type=float, default=10.0, help="r2: thrust lag of the ideal plant, 1/s (default 10)")

@@ -30,17 +30,24 @@ volume, a cardboard plate on the vehicle to amplify the wind):
    a learned model's derivatives to trip on) and is the measured shape of
    round-jet velocity profiles. Fans superpose linearly (a simplification: the
    jets' momenta, not speeds, add where they overlap).
-2. Turbulence on top, per world axis a first-order Gauss-Markov process (the
-   first-order Dryden form with a correlation time ``T`` instead of ``L / V``),
-   discretised exactly for the step ``dt``::
+2. Turbulence on top, Dryden (:class:`Dryden3`; MIL-HDBK-1797, isotropic
+   scales ``L_u = 2 L_v = 2 L_w``), in the frame of the mean flow (``n`` the
+   fans' mean axis, world +x here): the longitudinal component first-order,
+   ``H_u ~ 1 / (1 + T s)``, the two transverse ones second-order,
+   ``H_v ~ (1 + sqrt(3) T s) / (1 + T s)^2``, with ``T = L_u / V`` the
+   correlation time, each discretised exactly for the step ``dt`` and scaled
+   to unit variance whatever ``dt``::
 
-       eta_{k+1} = a eta_k + sqrt(1 - a^2) w_k,   a = exp(-dt / T),  w_k ~ N(0, 1)
-       u_turb    = sigma(p) eta,                  sigma(p) = max(frac |wind(p)|, floor)
+       u_turb = sigma(p) (eta_u n + eta_v e1 + eta_w e2),   sigma(p) = max(frac |wind(p)|, floor)
 
-   ``eta`` is stationary with unit variance whatever ``dt`` (its initial value is
-   drawn from N(0, 1)), so ``u_turb`` has variance ``sigma^2`` and
-   autocorrelation ``exp(-lag / T)``. The white noise comes from the injected
-   ``numpy.random.Generator`` in blocks of ``block`` x 3 (C order, so the stream
+   so every component has variance ``sigma^2``; the longitudinal
+   autocorrelation is ``exp(-lag / T)``, the transverse ``(1 - lag / (2T))
+   exp(-lag / T)`` (half the low-frequency power, the rest at higher
+   frequency). ``turb_form = first_order`` keeps the simpler first-order
+   Gauss-Markov process on every world axis (:class:`GaussMarkov3`,
+   ``eta <- a eta + sqrt(1 - a^2) w``, ``a = exp(-dt / T)``). Both start
+   stationary (the first white-noise row draws the initial state) and draw from
+   the injected ``numpy.random.Generator`` in blocks (C order, so the stream
    does not depend on the block size). **The turbulence advances one step of
    ``dt`` per ``force_w`` call**: call ``force_w`` exactly once per period, as
    the vehicle node does; ``wind_w`` does not advance it.
@@ -247,6 +254,104 @@ class GaussMarkov3:
         return e
 
 
+class Dryden3:
+    """Unit-variance Dryden turbulence (MIL-HDBK-1797 forms, isotropic scales
+    ``L_u = 2 L_v = 2 L_w``), discretised exactly for the step ``dt``:
+
+    - longitudinal, along the unit axis ``n_w`` (the mean flow):
+      ``H_u(s) ~ 1 / (1 + T s)``, autocorrelation ``exp(-lag / T)``;
+    - the two transverse components, along ``e1 = unit(z x n)``, ``e2 = n x e1``
+      (``+y`` and ``+z`` for a flow along ``+x``):
+      ``H_v(s) ~ (1 + sqrt(3) T s) / (1 + T s)^2``, autocorrelation
+      ``(1 - lag / (2 T)) exp(-lag / T)``,
+
+    with ``T = L_u / V``, the longitudinal correlation time. A transverse axis is
+    the two-state system ``x' = A x + B w``, ``A = [[0, 1], [-1/T^2, -2/T]]``,
+    ``B = (0, 1)``, output ``C x`` with ``C = (1, sqrt(3) T) / T^(3/2)``
+    (unit variance: the stationary covariance is ``diag(T^3/4, T/4)``); a step
+    is ``x <- Phi x + L w``, ``Phi = exp(A dt)`` in closed form (a double
+    eigenvalue ``-1/T``), ``L L^T`` the exact covariance of the noise a step
+    adds (``int_0^dt e^(A s) B B^T e^(A^T s) ds``, by Gauss-Legendre
+    quadrature of a smooth integrand). Stationary from the first step: the
+    first normal row of the stream draws the initial state. White noise comes
+    from ``rng`` in blocks of ``block`` rows of 5 (one longitudinal, two per
+    transverse axis; C order, so the stream does not depend on ``block``).
+
+    :meth:`step` returns the unit-variance turbulence direction-weighted into the
+    world frame: ``eta_u n + eta_v e1 + eta_w e2``.
+    """
+
+    __slots__ = ("a", "b", "phi", "lq", "c", "axes", "_rng", "_block", "_rows", "_i", "eu", "xv", "xw")
+
+    def __init__(self, T: float, dt: float, rng: np.random.Generator, n_w=(1.0, 0.0, 0.0),
+                 block: int = 1024):
+        if not T > 0.0 or not dt > 0.0:
+            raise ValueError("Dryden3 needs T > 0 and dt > 0")
+        self.a = math.exp(-dt / T)
+        self.b = math.sqrt(1.0 - self.a * self.a)
+        lam = -1.0 / T
+        A = np.array([[0.0, 1.0], [-1.0 / T ** 2, -2.0 / T]])
+        M = A - lam * np.eye(2)                       # nilpotent: exp(A t) = e^(lam t) (I + M t)
+        self.phi = tuple((math.exp(lam * dt) * (np.eye(2) + M * dt)).ravel().tolist())
+        xg, wg = np.polynomial.legendre.leggauss(40)
+        tau = 0.5 * dt * (xg + 1.0)
+        eb = np.exp(lam * tau)[:, None] * np.stack((tau, 1.0 - tau / T), axis=1)   # e^(A tau) B
+        Q = 0.5 * dt * np.einsum("k,ki,kj->ij", wg, eb, eb)
+        self.lq = tuple(np.linalg.cholesky(Q).ravel().tolist())
+        self.c = (T ** -1.5, math.sqrt(3.0) * T ** -0.5)
+        n = np.asarray(_unit3(n_w, "Dryden3 axis"))
+        e1 = np.cross((0.0, 0.0, 1.0), n)
+        if np.linalg.norm(e1) < 1e-6:                 # a vertical flow: any transverse pair
+            e1 = np.cross((1.0, 0.0, 0.0), n)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        self.axes = tuple(np.stack((n, e1, e2), axis=1).ravel().tolist())   # columns n, e1, e2
+        self._rng = rng
+        self._block = int(block)
+        self._rows: list = []
+        self._i = 0
+        w = self._next_white()
+        self.eu = w[0]
+        sx, sv = math.sqrt(T ** 3 / 4.0), math.sqrt(T / 4.0)     # stationary: diag(T^3/4, T/4)
+        self.xv = (sx * w[1], sv * w[2])
+        self.xw = (sx * w[3], sv * w[4])
+
+    def _next_white(self) -> list:
+        i = self._i
+        if i >= len(self._rows):
+            self._rows = self._rng.standard_normal((self._block, 5)).tolist()
+            i = 0
+        self._i = i + 1
+        return self._rows[i]
+
+    def step(self) -> tuple[float, float, float]:
+        w0, w1, w2, w3, w4 = self._next_white()
+        p00, p01, p10, p11 = self.phi
+        l00, _, l10, l11 = self.lq
+        eu = self.a * self.eu + self.b * w0
+        v0, v1 = self.xv
+        self.xv = xv = (p00 * v0 + p01 * v1 + l00 * w1, p10 * v0 + p11 * v1 + l10 * w1 + l11 * w2)
+        v0, v1 = self.xw
+        self.xw = xw = (p00 * v0 + p01 * v1 + l00 * w3, p10 * v0 + p11 * v1 + l10 * w3 + l11 * w4)
+        self.eu = eu
+        c0, c1 = self.c
+        ev = c0 * xv[0] + c1 * xv[1]
+        ew = c0 * xw[0] + c1 * xw[1]
+        a00, a01, a02, a10, a11, a12, a20, a21, a22 = self.axes
+        return (a00 * eu + a01 * ev + a02 * ew, a10 * eu + a11 * ev + a12 * ew,
+                a20 * eu + a21 * ev + a22 * ew)
+
+
+def mean_flow_axis(fans) -> tuple[float, float, float]:
+    """The longitudinal axis of the turbulence: the unit mean of the fans' axes
+    (world +x when there are none or they cancel)."""
+    sx = sum(f.n_w[0] for f in fans)
+    sy = sum(f.n_w[1] for f in fans)
+    sz = sum(f.n_w[2] for f in fans)
+    n = math.sqrt(sx * sx + sy * sy + sz * sz)
+    return (sx / n, sy / n, sz / n) if n > 1e-9 else (1.0, 0.0, 0.0)
+
+
 # ---------------------------------------------------------------- params ---
 
 @dataclass(frozen=True)
@@ -258,7 +363,10 @@ class WindParams:
     turb_fraction : turbulence sigma per axis as a fraction of the local mean
         wind speed.
     turb_floor : least turbulence sigma per axis, m/s (room air outside the jets).
-    turb_T : turbulence correlation time, s.
+    turb_T : turbulence correlation time, s (the longitudinal one, ``L_u / V``).
+    turb_form : ``dryden`` (:class:`Dryden3`: first-order along the fans' mean
+        axis, the second-order Dryden form across it) or ``first_order``
+        (:class:`GaussMarkov3`: first-order on every world axis).
     turb_block : white-noise block length (rows of 3).
     seed_stream : when ``make_disturbance`` builds the generator itself, it uses
         child ``seed_stream`` of ``SeedSequence(cfg.seed)`` (the node uses
@@ -275,6 +383,7 @@ class WindParams:
     turb_fraction: float = 0.15
     turb_floor: float = 0.1
     turb_T: float = 0.2
+    turb_form: str = "dryden"
     turb_block: int = 1024
     seed_stream: int = 3
     k_drag_plane: float = 0.2
@@ -295,6 +404,8 @@ class WindParams:
                 raise ValueError(f"WindParams.{name} must be >= 0")
         if not self.turb_T > 0.0:
             raise ValueError("WindParams.turb_T must be > 0")
+        if self.turb_form not in ("dryden", "first_order"):
+            raise ValueError(f"WindParams.turb_form must be dryden or first_order, not {self.turb_form!r}")
         if self.turb_block < 1 or self.seed_stream < 0:
             raise ValueError("WindParams.turb_block must be >= 1 and seed_stream >= 0")
         if self.dt is not None and not self.dt > 0.0:
@@ -363,7 +474,12 @@ class WindDisturbance:
         self._frac = float(params.turb_fraction)
         self._floor = float(params.turb_floor)
         on = self._frac > 0.0 or self._floor > 0.0
-        self._turb = GaussMarkov3(params.turb_T, self.dt, rng, params.turb_block) if on else None
+        if not on:
+            self._turb = None
+        elif params.turb_form == "first_order":
+            self._turb = GaussMarkov3(params.turb_T, self.dt, rng, params.turb_block)
+        else:
+            self._turb = Dryden3(params.turb_T, self.dt, rng, mean_flow_axis(params.fans), params.turb_block)
         self._kh = float(params.k_drag_plane)
         self._kdiff = float(params.k_drag_axial) - self._kh
         self._nb = params.plate_normal_b
@@ -437,6 +553,7 @@ def wind_params_from_config(cfg) -> WindParams | None:
     base = default_wind_params(w.centre)
     fans = tuple(replace(f, V0=w.fan_speed) for f in base.fans)
     return replace(base, fans=fans, turb_fraction=w.turbulence, turb_T=w.correlation_time,
+                   turb_form=w.turbulence_spectrum,
                    k_drag_plane=w.drag_plane, k_drag_axial=w.drag_axial, plate_area=w.plate_area,
                    plate_cd=w.plate_cd)
 
