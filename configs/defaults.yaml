@@ -96,7 +96,7 @@ wind:                         # external disturbances on the vehicle (vehicle_si
   model: none                 # none | fans: two industrial fans blowing +x across the flight volume, with turbulence
   centre: [0.0, 0.0, 1.5]     # m, world: the flight volume's centre the fans blow across
   fan_speed: 9.0              # m/s at the fan exits (0.5-0.75 m floor fans: 6-10 m/s); ~7 m/s at the centre
-  turbulence: 0.15            # turbulence sigma per axis as a fraction of the local mean wind (fan jets: 10-25 %)
+  turbulence: 0.15            # turbulence sigma of each component (along and across the flow) as a fraction of the local mean wind (fan jets: 10-25 %)
   correlation_time: 0.2       # s, turbulence correlation time (eddies of the jet width convected at the wind speed)
   turbulence_spectrum: dryden # dryden: MIL-HDBK-1797 forms, first-order along the mean flow, second-order across it | first_order: first-order on every world axis
   drag_plane: 0.2             # N s/m, linear rotor drag in the rotor plane (small quadrotors, ~0.3 1/s per unit mass)
@@ -133,7 +133,7 @@ learner:                      # ISSGPR (offboard/issgpr.py; paper section III.C,
 
 l1:                           # L1 adaptive estimate of the acceleration disturbance (offboard/l1.py; Michini and How 2009)
   a_s: 1.0                    # 1/s, state predictor pole: at 100 Hz the estimate settles at exp(-a_s T) of the disturbance (0.99 here, 0.905 at 10; offboard/l1.py)
-  omega_c: 10.0               # rad/s, low-pass filter bandwidth: the best of a sweep on r3_weave (mocap noise 1 mm, differentiated velocity, tau_u 10): 3: 117 mm, 5: 96, 10: 92, 15: 107, 20: 126, 30: 165 (quadfl experiment r3-sweep --what l1)
+  omega_c: 7.0               # rad/s, low-pass filter bandwidth: the best weave error of a sweep on r3_weave over seeds 1, 2 (mocap noise 1 mm, differentiated velocity, tau_u 10, Dryden turbulence): 3: 107.9 mm, 5: 88.9, 7: 83.7, 10: 85.8, 15: 100.4, 20: 119.0, 30: 159.3 (quadfl experiment r3-sweep --what l1)
 
 ground:
   hello_timeout_s: 10.0       # s of wall time the ground waits for the vehicle's FL_HELLO before giving up
