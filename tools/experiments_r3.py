@@ -305,21 +305,46 @@ def run_sweep(out: Path, what: str, values, seeds, trials: int, overrides: dict,
         rows.append(row)
     summary = {"experiment": "r3-sweep", "what": what, "seeds": seeds, "trials": trials, "rows": rows}
     (out / f"sweep_{what}.json").write_text(json.dumps(summary, indent=1))
+    plot_sweep(out, summary)
+    return summary
+
+
+# issue 4's bars (the paper reports about 40 % and 50 % on hardware)
+CLAIMS = {"weave": 0.25, "yaw": 0.30}
+
+
+def plot_sweep(out: Path, summary: dict) -> Path:
+    """``sweep_<what>.png``: both ratios against the swept value, the issue's
+    bars dashed, the default configuration's value dotted."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    what, rows = summary["what"], summary["rows"]
+    cfg = load_config("r3_weave")
+    scale = 100 if what == "turbulence" else 1
+    default = (cfg.wind.turbulence if what == "turbulence" else cfg.l1.omega_c) * scale
     fig, axs = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
-    x = [r["value"] * (100 if what == "turbulence" else 1) for r in rows]
+    x = [r["value"] * scale for r in rows]
     for ax, kind, lab in ((axs[0], "weave", "weave: error"), (axs[1], "yaw", "yaw: speed")):
-        ax.plot(x, [r[kind]["reduction_vs_l1"] * 100 for r in rows], "o-", color="tab:green")
+        ax.plot(x, [r[kind]["reduction_vs_l1"] * 100 for r in rows], "o-", color="tab:green",
+                label="fl+issgpr vs fl+l1 (mean of seeds)")
+        if len(summary.get("seeds", [])) > 1:
+            for sd in rows[0][kind]["per_seed"]:
+                ax.plot(x, [r[kind]["per_seed"][sd]["reduction_vs_l1"] * 100 for r in rows], ".",
+                        color="tab:green", alpha=0.5)
         ax.axhline(0, color="k", lw=0.8)
+        ax.axhline(CLAIMS[kind] * 100, color="tab:red", ls="--", lw=1, label=f"issue's bar ({CLAIMS[kind]:.0%})")
+        ax.axvline(default, color="tab:gray", ls=":", lw=1, label="default configuration")
         ax.set_xlabel("turbulence (% of local mean wind)" if what == "turbulence" else "L1 bandwidth omega_c (rad/s)")
         ax.set_ylabel(f"{lab}, fl+issgpr lower than fl+l1 (%)")
         ax.grid(alpha=0.3)
-    fig.suptitle("R3: where learning stops paying")
-    fig.savefig(out / f"sweep_{what}.png", dpi=110)
+        ax.legend(fontsize=8)
+    seeds = ", ".join(str(v) for v in summary.get("seeds", [summary.get("seed")]))
+    fig.suptitle(f"R3: where learning stops paying (seeds {seeds}; dots: each seed)")
+    path = out / f"sweep_{what}.png"
+    fig.savefig(path, dpi=110)
     plt.close(fig)
-    return summary
+    return path
 
 
 def print_sweep(s: dict, out: Path) -> None:

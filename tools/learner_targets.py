@@ -24,6 +24,12 @@ Targets compared (``h`` the pose period, ``dT`` the pair interval):
   under a triangular kernel over ``[t-2dT, t]``; the weights ``w_k`` are that
   kernel on the pose samples, so the modelled acceleration is averaged the same
   way and nothing is misaligned. ``xi`` at ``t - dT``, the kernel's centre.
+  Its noise is correlated with that of the input: ``-2 p_{t-dT}`` enters the
+  target and the same position's noise enters ``v_{t-dT}`` (differenced from
+  positions), so at small ``dT`` the fit learns a spurious slope in ``v`` (at
+  0.02 s the model is worse than no model). The ``velocity`` target's noise
+  ``v_t - v_{t-dT}`` is uncorrelated with its input ``(v_t + v_{t-dT}) / 2``
+  (equal variances), which is why the midpoint is used.
 
 ``python -m tools.learner_targets RUN_FOLDER [--dT 0.02,0.05,0.1] [--train 1,2 --test 3]``
 where ``RUN_FOLDER`` is an ``OUT/seed<S>/<strategy>`` folder of ``quadfl
