@@ -48,7 +48,11 @@ def test_learning_carries_over_and_beats_no_compensation(weave):
 def test_the_wind_is_felt(weave):
     """Without compensation the fans push the weave off by decimetres."""
     out, _ = weave
-    assert weave_metrics(out / "seed1" / "fl" / "trial1")["mean_error_m"] > 0.1
+    m = weave_metrics(out / "seed1" / "fl" / "trial1")
+    assert m["mean_error_m"] > 0.1
+    # a flight's own summary carries the same weave figures
+    f = json.loads((out / "seed1" / "fl" / "trial1" / "summary.json").read_text())["figures"]["weave"]
+    assert f["mean_error_m"] == m["mean_error_m"] and f["per_circuit_m"] == m["per_circuit_m"]
 
 
 def test_unknown_r3_options_are_one_line(tmp_path):

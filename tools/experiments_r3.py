@@ -15,7 +15,7 @@ import numpy as np
 from mavlink_dialect import frames
 from mavlink_dialect.config import load_config
 from mavlink_dialect.tlog import read_tlog
-from tools.report import load_truth
+from tools.report import load_truth, weave_error
 
 WEAVE_STRATEGIES = ("fl", "fl+l1", "pd+issgpr", "fl+issgpr")
 YAW_STRATEGIES = ("fl", "fl+l1", "fl+issgpr-nodyn", "fl+issgpr")
@@ -40,19 +40,10 @@ def _say(msg: str) -> None:
 
 def weave_metrics(run: Path) -> dict:
     """Position error of a weave run against the reference on the truth's
-    times, per circuit of the weave (the time-warped ``tau``, 5.24 s a circuit)."""
-    from offboard.trajectory import Weave
+    times, per circuit of the weave (``tools.report.weave_error``)."""
     cfg = load_config(run / "config.yaml")
     tr = load_truth(run / "vehicle.tlog")
-    w = Weave(cfg.trajectory.start, cfg.trajectory.at, cfg.trajectory.ramp)
-    ref = np.array([w.sample(t).p_w for t in tr.t])
-    err = np.linalg.norm(tr.p_w - ref, axis=1)
-    tau = np.array([w.tau(t) for t in tr.t])
-    circ = np.floor(tau / Weave.CIRCUIT_S).astype(int)
-    on = tau > 0
-    # whole circuits only (a run's last, partial circuit is left out)
-    n_circ = int(np.floor(tau.max() / Weave.CIRCUIT_S)) if on.any() else 0
-    per = [float(err[on & (circ == k)].mean()) for k in range(n_circ)]
+    err, on, per = weave_error(tr, cfg.trajectory)
     return {"mean_error_m": float(err[on].mean()), "per_circuit_m": per,
             "t": tr.t[on].tolist()[::10], "error_m": err[on].tolist()[::10]}
 

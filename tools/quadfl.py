@@ -153,6 +153,10 @@ def print_summary(out: Path, s: dict) -> None:
         h = f["hover"]
         print(f"  hover: max error {h['max_position_error_m'] * 1000:.2f} mm, "
               f"rms {h['rms_position_error_m'] * 1000:.2f} mm")
+    if "weave" in f and f["weave"]["mean_error_m"] is not None:
+        wv = f["weave"]
+        per = ", ".join(f"{c * 1000:.1f}" for c in wv["per_circuit_m"])
+        print(f"  weave: mean error {wv['mean_error_m'] * 1000:.1f} mm from the entry on; per circuit: {per} mm")
     if "step" not in f and "hover" not in f and "rms_position_error_m" in f:
         print(f"  tracking: rms error {f['rms_position_error_m'] * 1000:.1f} mm, "
               f"max {f['max_position_error_m'] * 1000:.1f} mm")

@@ -117,6 +117,23 @@ def tracking_metrics(tr: Truth, traj_cfg) -> dict:
             "max_position_error_m": float(np.max(err))}
 
 
+def weave_error(tr: Truth, traj_cfg) -> tuple[np.ndarray, np.ndarray, list]:
+    """R3's weave metric: the position error against the weave at the truth's
+    times, a mask of the times after the entry starts (``tau > 0``), and the mean
+    error of each whole circuit (5.24 s of the time-warped ``tau``; a last,
+    partial circuit is left out)."""
+    from offboard.trajectory import Weave
+    w = Weave(traj_cfg.start, traj_cfg.at, traj_cfg.ramp)
+    ref = np.array([w.sample(t).p_w for t in tr.t])
+    err = np.linalg.norm(tr.p_w - ref, axis=1)
+    tau = np.array([w.tau(t) for t in tr.t])
+    on = tau > 0
+    circ = np.floor(tau / Weave.CIRCUIT_S).astype(int)
+    n_circ = int(np.floor(tau.max() / Weave.CIRCUIT_S)) if on.any() else 0
+    per = [float(err[on & (circ == k)].mean()) for k in range(n_circ)]
+    return err, on, per
+
+
 def summarize(run_dir: Path, cfg) -> dict:
     tr = load_truth(run_dir / "vehicle.tlog")
     out: dict = {"flown_s": float(tr.t[-1])}
@@ -129,6 +146,9 @@ def summarize(run_dir: Path, cfg) -> dict:
         err = np.linalg.norm(tr.p_w - p0, axis=1)
         out["hover"] = {"max_position_error_m": float(err.max()),
                         "rms_position_error_m": float(np.sqrt(np.mean(err ** 2)))}
+    elif traj.kind == "weave":
+        err, on, per = weave_error(tr, traj)
+        out["weave"] = {"mean_error_m": float(err[on].mean()) if on.any() else None, "per_circuit_m": per}
     return out
 
 
