@@ -215,6 +215,28 @@ class FanField:
 
 # ----------------------------------------------------------- turbulence ---
 
+class _WhiteRows:
+    """Rows of ``width`` N(0, 1) draws from ``rng``, fetched ``block`` rows at a
+    time (C order: the stream does not depend on ``block``)."""
+
+    __slots__ = ("_rng", "_block", "_width", "_rows", "_i")
+
+    def __init__(self, rng: np.random.Generator, width: int, block: int):
+        self._rng = rng
+        self._width = int(width)
+        self._block = int(block)
+        self._rows: list = []
+        self._i = 0
+
+    def next(self) -> list:
+        i = self._i
+        if i >= len(self._rows):
+            self._rows = self._rng.standard_normal((self._block, self._width)).tolist()
+            i = 0
+        self._i = i + 1
+        return self._rows[i]
+
+
 class GaussMarkov3:
     """Three independent unit-variance first-order Gauss-Markov processes,
     discretised exactly: ``eta <- a eta + sqrt(1 - a^2) w``, ``a = exp(-dt / T)``.
@@ -224,29 +246,18 @@ class GaussMarkov3:
     ``rng`` in blocks of ``block`` x 3.
     """
 
-    __slots__ = ("a", "b", "_rng", "_block", "_rows", "_i", "e")
+    __slots__ = ("a", "b", "_white", "e")
 
     def __init__(self, T: float, dt: float, rng: np.random.Generator, block: int = 1024):
         if not T > 0.0 or not dt > 0.0:
             raise ValueError("GaussMarkov3 needs T > 0 and dt > 0")
         self.a = math.exp(-dt / T)
         self.b = math.sqrt(1.0 - self.a * self.a)
-        self._rng = rng
-        self._block = int(block)
-        self._rows: list = []
-        self._i = 0
-        self.e = tuple(self._next_white())
-
-    def _next_white(self) -> list:
-        i = self._i
-        if i >= len(self._rows):
-            self._rows = self._rng.standard_normal((self._block, 3)).tolist()
-            i = 0
-        self._i = i + 1
-        return self._rows[i]
+        self._white = _WhiteRows(rng, 3, block)
+        self.e = tuple(self._white.next())
 
     def step(self) -> tuple[float, float, float]:
-        w0, w1, w2 = self._next_white()
+        w0, w1, w2 = self._white.next()
         a, b = self.a, self.b
         e0, e1, e2 = self.e
         e = (a * e0 + b * w0, a * e1 + b * w1, a * e2 + b * w2)
@@ -281,7 +292,7 @@ class Dryden3:
     world frame: ``eta_u n + eta_v e1 + eta_w e2``.
     """
 
-    __slots__ = ("a", "b", "phi", "lq", "c", "axes", "_rng", "_block", "_rows", "_i", "eu", "xv", "xw")
+    __slots__ = ("a", "b", "phi", "lq", "c", "axes", "_white", "eu", "xv", "xw")
 
     def __init__(self, T: float, dt: float, rng: np.random.Generator, n_w=(1.0, 0.0, 0.0),
                  block: int = 1024):
@@ -306,26 +317,15 @@ class Dryden3:
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(n, e1)
         self.axes = tuple(np.stack((n, e1, e2), axis=1).ravel().tolist())   # columns n, e1, e2
-        self._rng = rng
-        self._block = int(block)
-        self._rows: list = []
-        self._i = 0
-        w = self._next_white()
+        self._white = _WhiteRows(rng, 5, block)
+        w = self._white.next()
         self.eu = w[0]
         sx, sv = math.sqrt(T ** 3 / 4.0), math.sqrt(T / 4.0)     # stationary: diag(T^3/4, T/4)
         self.xv = (sx * w[1], sv * w[2])
         self.xw = (sx * w[3], sv * w[4])
 
-    def _next_white(self) -> list:
-        i = self._i
-        if i >= len(self._rows):
-            self._rows = self._rng.standard_normal((self._block, 5)).tolist()
-            i = 0
-        self._i = i + 1
-        return self._rows[i]
-
     def step(self) -> tuple[float, float, float]:
-        w0, w1, w2, w3, w4 = self._next_white()
+        w0, w1, w2, w3, w4 = self._white.next()
         p00, p01, p10, p11 = self.phi
         l00, _, l10, l11 = self.lq
         eu = self.a * self.eu + self.b * w0
