@@ -29,7 +29,6 @@ import re
 import select
 import signal
 import socket
-import struct
 import subprocess
 import sys
 import threading
@@ -42,9 +41,9 @@ import mavlink_dialect as md
 from mavlink_dialect import frames
 from mavlink_dialect.tlog import read_tlog
 from mavlink_dialect.wire import MAX_DATAGRAM, Receiver, Rejects, enable_signing, validate
+from tools.procnet import LO, backlog_drops, forged_udp, raw_socket, udp_socket_of, udp_table
 
 PY = sys.executable
-LO = "127.0.0.1"
 SHARED_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 WAIT_S = 60.0                     # bound on any single wait for a child
 REJECT_KINDS = tuple(Rejects().as_dict())
@@ -189,43 +188,6 @@ def truth_records(path: Path) -> list[bytes]:
 
 # ============================================================ kernel's view
 
-def _socket_inodes(pid: int) -> set[int]:
-    out = set()
-    for fd in os.listdir(f"/proc/{pid}/fd"):
-        try:
-            link = os.readlink(f"/proc/{pid}/fd/{fd}")
-        except OSError:
-            continue
-        if link.startswith("socket:["):
-            out.add(int(link[8:-1]))
-    return out
-
-
-def udp_table() -> dict[int, tuple[int, int, int]]:
-    """inode -> (local port, rx_queue bytes, drops) of every IPv4 UDP socket."""
-    rows = {}
-    with open("/proc/net/udp") as f:
-        next(f)
-        for line in f:
-            c = line.split()
-            rows[int(c[9])] = (int(c[1].split(":")[1], 16), int(c[4].split(":")[1], 16), int(c[12]))
-    return rows
-
-
-def udp_socket_of(pid: int) -> tuple[int, int]:
-    """(inode, port) of the one UDP socket of process ``pid``."""
-    tab = udp_table()
-    mine = [(i, tab[i][0]) for i in _socket_inodes(pid) if i in tab]
-    assert len(mine) == 1, f"process {pid} has UDP sockets {mine}"
-    return mine[0]
-
-
-def backlog_drops() -> int:
-    """Packets the kernel dropped before any socket (per-CPU input backlog full), all CPUs."""
-    with open("/proc/net/softnet_stat") as f:
-        return sum(int(line.split()[1], 16) for line in f if line.strip())
-
-
 def drain_and_drops(inodes: list[int], timeout: float = 5.0) -> dict[int, int]:
     """Wait (bounded) until the sockets' receive queues are empty; their drop counts."""
     end = time.monotonic() + timeout
@@ -242,29 +204,21 @@ def drain_and_drops(inodes: list[int], timeout: float = 5.0) -> dict[int, int]:
 
 class Spoofer:
     """UDP datagrams with a forged source (127.0.0.1:src_port), sent through a
-    raw IP socket: the receiver sees them as coming from its peer."""
+    raw IP socket (tools/procnet.py): the receiver sees them as coming from its peer."""
 
-    def __init__(self):
-        self.s = socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW)
-        self._lo = socket.inet_aton(LO)
-
-    def frame(self, payload: bytes, src_port: int, dst_port: int) -> bytes:
-        udp = struct.pack("!HHHH", src_port, dst_port, 8 + len(payload), 0) + payload   # checksum 0: none (IPv4)
-        return struct.pack("!BBHHHBBH4s4s", 0x45, 0, 20 + len(udp), 0, 0x4000, 64, 17, 0,
-                           self._lo, self._lo) + udp
+    def __init__(self, s: socket.socket):
+        self.s = s
 
     def sends(self, payloads, src_port: int, dst_port: int) -> list[tuple]:
-        return [(self.s, self.frame(p, src_port, dst_port), (LO, 0)) for p in payloads]
+        return [(self.s, forged_udp(p, src_port, dst_port), (LO, 0)) for p in payloads]
 
     def close(self) -> None:
         self.s.close()
 
 
 def make_spoofer() -> Spoofer | None:
-    try:
-        return Spoofer()
-    except OSError:              # PermissionError without CAP_NET_RAW
-        return None
+    s = raw_socket()
+    return Spoofer(s) if s is not None else None
 
 
 @pytest.fixture

@@ -38,7 +38,6 @@ import random
 import re
 import select
 import socket
-import struct
 import subprocess
 import sys
 import tempfile
@@ -51,9 +50,9 @@ import numpy as np
 import mavlink_dialect as md
 from mavlink_dialect.tlog import read_tlog
 from mavlink_dialect.wire import MAX_DATAGRAM, Receiver, validate
+from tools.procnet import LO, forged_udp, raw_socket, udp_socket_of, udp_table
 
 PY = sys.executable
-LO = "127.0.0.1"
 LEAD_S = 1.0          # realtime flight before the blast (s)
 TAIL_S = 1.0          # and after it
 CLK_TCK = os.sysconf("SC_CLK_TCK")
@@ -107,47 +106,6 @@ def cpu_s(pid: int) -> float:
     with open(f"/proc/{pid}/stat") as f:
         fields = f.read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
-
-
-def udp_socket(pid: int) -> tuple[int, int]:
-    """(inode, port) of the process's one UDP socket."""
-    inodes = set()
-    for fd in os.listdir(f"/proc/{pid}/fd"):
-        try:
-            link = os.readlink(f"/proc/{pid}/fd/{fd}")
-        except OSError:
-            continue
-        if link.startswith("socket:["):
-            inodes.add(int(link[8:-1]))
-    for inode, (port, _, _) in udp_table().items():
-        if inode in inodes:
-            return inode, port
-    raise RuntimeError(f"process {pid} has no UDP socket")
-
-
-def udp_table() -> dict[int, tuple[int, int, int]]:
-    rows = {}
-    with open("/proc/net/udp") as f:
-        next(f)
-        for line in f:
-            c = line.split()
-            rows[int(c[9])] = (int(c[1].split(":")[1], 16), int(c[4].split(":")[1], 16), int(c[12]))
-    return rows
-
-
-# ----------------------------------------------------------------- traffic
-
-def make_raw():
-    try:
-        return socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW)
-    except OSError:
-        return None
-
-
-def forged(payload: bytes, src_port: int, dst_port: int) -> bytes:
-    lo = socket.inet_aton(LO)
-    udp = struct.pack("!HHHH", src_port, dst_port, 8 + len(payload), 0) + payload
-    return struct.pack("!BBHHHBBH4s4s", 0x45, 0, 20 + len(udp), 0, 0x4000, 64, 17, 0, lo, lo) + udp
 
 
 def corpus(seed: int, n: int, target: str) -> list[bytes]:
@@ -241,8 +199,8 @@ def fly_once(tmp: Path, target: str, mode: str, rate: int, seconds: float, raw, 
         g = Child(["-m", "offboard.cli", "run", "--config", "hover", "--vehicle", f"udpout:{LO}:{vport}",
                    "--out", str(d / "g.tlog"), "--stats", str(gs_path)])
         v.expect(r"mode FLY")
-        g_inode, gport = udp_socket(g.p.pid)
-        v_inode = udp_socket(v.p.pid)[0]
+        g_inode, gport = udp_socket_of(g.p.pid)
+        v_inode = udp_socket_of(v.p.pid)[0]
         tgt_port, tgt_inode, peer_port = (vport, v_inode, gport) if target == "vehicle" else (gport, g_inode, vport)
         drops0 = udp_table()[tgt_inode][2]
         cpu0 = (cpu_s(v.p.pid), cpu_s(g.p.pid))
@@ -250,7 +208,7 @@ def fly_once(tmp: Path, target: str, mode: str, rate: int, seconds: float, raw, 
         sent = 0
         if rate:
             if mode == "forged":
-                frames = [(forged(p, peer_port, tgt_port), (LO, 0)) for p in corp[target]]
+                frames = [(forged_udp(p, peer_port, tgt_port), (LO, 0)) for p in corp[target]]
                 sent = blast(raw, frames, rate, seconds)
             else:
                 frames = [(p, (LO, tgt_port)) for p in corp[target]]
@@ -362,7 +320,7 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", default="auto", help="forged,foreign (auto: both if raw sockets work, else foreign)")
     ap.add_argument("--json", help="also write the rows here")
     a = ap.parse_args(argv)
-    raw = make_raw()
+    raw = raw_socket()
     modes = (["forged", "foreign"] if raw else ["foreign"]) if a.modes == "auto" else a.modes.split(",")
     if "forged" in modes and raw is None:
         print("bench_reject: forged mode needs a raw socket (root / CAP_NET_RAW)", file=sys.stderr)
