@@ -63,6 +63,8 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.linalg.blas import dtrsv as _dtrsv
 
+from offboard.hyperparams import nonnegative_int, positive_float, positive_int
+
 FORMAT_NAME = "quadfl.offboard.issgpr"
 FORMAT_VERSION = 1
 
@@ -72,34 +74,13 @@ __all__ = ["ISSGPR", "Jet", "features_pv", "features_pv_yaw", "feature_rates_pv"
 
 # ------------------------------------------------------------ validation ---
 
-def _positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
-
-
-def _positive_float(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    value = float(value)
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return value
-
-
 def _length_scales(value) -> tuple[float, ...]:
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
         raise ValueError(f"length_scales must be a sequence of positive finite numbers, got {value!r}")
     arr = np.asarray(value)
     if arr.ndim != 1 or arr.size == 0:
         raise ValueError(f"length_scales must be a non-empty 1-D sequence, got shape {arr.shape}")
-    return tuple(_positive_float(f"length_scales[{i}]", v) for i, v in enumerate(value))
-
-
-def _seed(value) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {value!r}")
-    return int(value)
+    return tuple(positive_float(f"length_scales[{i}]", v) for i, v in enumerate(value))
 
 
 # ---------------------------------------------------------------- model ---
@@ -161,12 +142,12 @@ class ISSGPR:
 
     def __init__(self, n_features: int = 50, length_scales=(1.0,) * 6, sigma_f: float = 1.0,
                  sigma_n: float = 0.1, n_outputs: int = 3, seed: int = 0):
-        self.n_features = _positive_int("n_features", n_features)
+        self.n_features = positive_int("n_features", n_features)
         self.length_scales = _length_scales(length_scales)
-        self.sigma_f = _positive_float("sigma_f", sigma_f)
-        self.sigma_n = _positive_float("sigma_n", sigma_n)
-        self.n_outputs = _positive_int("n_outputs", n_outputs)
-        self.seed = _seed(seed)
+        self.sigma_f = positive_float("sigma_f", sigma_f)
+        self.sigma_n = positive_float("sigma_n", sigma_n)
+        self.n_outputs = positive_int("n_outputs", n_outputs)
+        self.seed = nonnegative_int("seed", seed)
         self.reset()
 
     # ------------------------------------------------------------ params ---

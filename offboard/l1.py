@@ -100,22 +100,14 @@ Pure: numpy only; no sockets, no clocks, time comes in as ``t`` [s].
 from __future__ import annotations
 
 import math
-import numbers
 
 import numpy as np
+
+from offboard.hyperparams import positive_float
 
 __all__ = ["L1Estimator", "body_z"]
 
 _PREDICTOR_INPUTS = ("adaptive", "filtered")
-
-
-def _positive_float(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    value = float(value)
-    if not (math.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return value
 
 
 def body_z(q_wb) -> np.ndarray:
@@ -161,10 +153,10 @@ class L1Estimator:
 
     def __init__(self, a_s: float = 10.0, omega_c: float = 10.0, gravity: float = 9.81,
                  max_gap_s: float = 0.1, predictor_input: str = "adaptive"):
-        self.a_s = _positive_float("a_s", a_s)
-        self.omega_c = _positive_float("omega_c", omega_c)
-        self.gravity = _positive_float("gravity", gravity)
-        self.max_gap_s = _positive_float("max_gap_s", max_gap_s)
+        self.a_s = positive_float("a_s", a_s)
+        self.omega_c = positive_float("omega_c", omega_c)
+        self.gravity = positive_float("gravity", gravity)
+        self.max_gap_s = positive_float("max_gap_s", max_gap_s)
         if predictor_input not in _PREDICTOR_INPUTS:
             raise ValueError(f"predictor_input must be one of {_PREDICTOR_INPUTS}, got {predictor_input!r}")
         self.predictor_input = predictor_input
