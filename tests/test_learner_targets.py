@@ -2,6 +2,7 @@
 error exactly on a synthetic flight, and the command fails in one line on a
 folder that is not an r3 strategy folder."""
 import numpy as np
+import pytest
 
 from tools.learner_targets import main, pairs
 
@@ -29,8 +30,9 @@ def test_both_targets_recover_a_constant_acceleration_error():
     s = synthetic_series(f_w)
     for kind in ("velocity", "position"):
         for dT in (0.02, 0.05):
-            X, Y = pairs(s, kind, dT, G_W, yaw=False)
-            assert X.shape[1] == 6 and len(X) == len(Y) > 150
+            X, Y, T = pairs(s, kind, dT, G_W, yaw=False)
+            assert X.shape[1] == 6 and len(X) == len(Y) == len(T) > 150
+            assert T[0] == pytest.approx(s["t"][round(dT / 0.01) * (2 if kind == "position" else 1)])
             np.testing.assert_allclose(Y, np.tile(f_w, (len(Y), 1)), atol=1e-9, err_msg=f"{kind} dT={dT}")
 
 

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_dialect import frames
 from mavlink_dialect.config import load_config
 from mavlink_dialect.tlog import read_tlog
-from tools.report import load_truth, weave_error
+from tools.learner_targets import pairs
+from tools.report import load_ground_series, load_truth, weave_error
 
 WEAVE_STRATEGIES = ("fl", "fl+l1", "pd+issgpr", "fl+issgpr")
 YAW_STRATEGIES = ("fl", "fl+l1", "fl+issgpr-nodyn", "fl+issgpr")
@@ -61,33 +61,17 @@ def yaw_metrics(run: Path) -> dict:
             "t": tr.t[on].tolist()[::10], "speed_m_s": speed[on].tolist()[::10]}
 
 
-def disturbance_series(run: Path, dT: float = 0.05) -> dict:
+def disturbance_series(run: Path) -> dict:
     """From the ground's log: the measured acceleration error (the learner's
-    training target ``(v_t - v_{t-dT}) / dT - (u z + g)``, before any model) and
-    the ``f_e`` the ground sent (FL_DISTURBANCE), world ENU."""
+    training target ``(v_t - v_{t-dT}) / dT - (u z + g)`` with the run's
+    ``learner.dT``, before any model; ``tools.learner_targets.pairs``) and the
+    ``f_e`` the ground sent (FL_DISTURBANCE), world ENU; column 0 the time (s)."""
     cfg = load_config(run / "config.yaml")
     g = np.array([0.0, 0.0, -cfg.control.gravity])
-    odo, vs, fe = {}, {}, []
-    for _, m in read_tlog(run / "offboard.tlog"):
-        typ = m.get_type()
-        if typ == "ODOMETRY":
-            q = frames.q_ned_frd_to_enu_flu(tuple(m.q))
-            R = np.array(frames.quat_to_rotmat(q))
-            odo[m.time_usec] = (np.array(frames.ned_to_enu((m.vx, m.vy, m.vz))), R[:, 2])
-        elif typ == "FL_VEHICLE_STATE":
-            vs[m.time_usec] = m.u
-        elif typ == "FL_DISTURBANCE":
-            fe.append((m.time_usec * 1e-6, *m.f_e))
-    ts = sorted(t for t in odo if t in vs)
-    step = max(1, int(round(dT / (1.0 / cfg.control.pose_rate_hz))))
-    meas = []
-    for i in range(step, len(ts)):
-        t0, t1 = ts[i - step], ts[i]
-        v0, z0 = odo[t0]
-        v1, _ = odo[t1]
-        acc = np.mean([vs[ts[k]] * odo[ts[k]][1] + g for k in range(i - step, i)], axis=0)
-        meas.append((t1 * 1e-6, *((v1 - v0) / ((t1 - t0) * 1e-6) - acc)))
-    return {"measured": np.array(meas), "f_e": np.array(fe)}
+    _, y, t = pairs(load_ground_series(run), "velocity", cfg.learner.dT, g, yaw=False)
+    fe = [(m.time_usec * 1e-6, *m.f_e) for _, m in read_tlog(run / "offboard.tlog")
+          if m.get_type() == "FL_DISTURBANCE"]
+    return {"measured": np.column_stack((t, y)), "f_e": np.array(fe)}
 
 
 # ---------------------------------------------------------- experiment ---
@@ -185,6 +169,19 @@ def print_r3(summary: dict, out: Path) -> None:
 
 # -------------------------------------------------------------- figures ---
 
+def _finish(fig, ax, xlabel: str, ylabel: str, title: str, path: Path) -> Path:
+    """Label, legend and grid one single-axis figure, write it to ``path``, close it."""
+    import matplotlib.pyplot as plt
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_r3(out: Path, summary: dict) -> list[Path]:
     import matplotlib
     matplotlib.use("Agg")
@@ -205,26 +202,14 @@ def plot_r3(out: Path, summary: dict) -> list[Path]:
                 if k >= 1:
                     ax.plot(t - t[0] + t_off, e, color=COLOURS[s], label=s if k == 1 else None)
                     t_off += t[-1] - t[0]
-        ax.set_xlabel("time over trials 2 and on (s)")
-        ax.set_ylabel("position error (m, smoothed)")
-        ax.set_title(f"R3 weave, {seed}: position error (cf. the paper's Fig. 7)")
-        ax.legend()
-        ax.grid(alpha=0.3)
-        pngs.append(out / "weave_error.png")
-        fig.savefig(pngs[-1], dpi=110)
-        plt.close(fig)
+        pngs.append(_finish(fig, ax, "time over trials 2 and on (s)", "position error (m, smoothed)",
+                            f"R3 weave, {seed}: position error (cf. the paper's Fig. 7)", out / "weave_error.png"))
         fig, ax = plt.subplots(figsize=(8, 4), constrained_layout=True)
         for s in strategies:
             pc = summary["per_seed"][seed]["per_circuit"][s]
             ax.plot(range(1, len(pc) + 1), np.asarray(pc) * 1000, "o-", color=COLOURS[s], label=s)
-        ax.set_xlabel("circuit (three per trial)")
-        ax.set_ylabel("mean position error (mm)")
-        ax.set_title(f"R3 weave, {seed}: mean error per circuit (cf. Fig. 8)")
-        ax.legend()
-        ax.grid(alpha=0.3)
-        pngs.append(out / "weave_per_circuit.png")
-        fig.savefig(pngs[-1], dpi=110)
-        plt.close(fig)
+        pngs.append(_finish(fig, ax, "circuit (three per trial)", "mean position error (mm)",
+                            f"R3 weave, {seed}: mean error per circuit (cf. Fig. 8)", out / "weave_per_circuit.png"))
     else:
         fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
         for s in strategies:
@@ -232,14 +217,9 @@ def plot_r3(out: Path, summary: dict) -> list[Path]:
                 if k >= 1:
                     sp = np.convolve(r["speed_m_s"], np.ones(25) / 25, mode="same")
                     ax.plot(r["t"], sp, color=COLOURS[s], alpha=0.8, label=s if k == 1 else None)
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("speed (m/s, smoothed)")
-        ax.set_title(f"R3 yaw in place, {seed}: speed, trials 2 on overlaid (cf. the paper's Fig. 9)")
-        ax.legend()
-        ax.grid(alpha=0.3)
-        pngs.append(out / "yaw_speed.png")
-        fig.savefig(pngs[-1], dpi=110)
-        plt.close(fig)
+        pngs.append(_finish(fig, ax, "t (s)", "speed (m/s, smoothed)",
+                            f"R3 yaw in place, {seed}: speed, trials 2 on overlaid (cf. the paper's Fig. 9)",
+                            out / "yaw_speed.png"))
     # measured disturbance vs the learned prediction vs the L1 estimate (x, last trial)
     last = len(trials[strategies[0]])
     fig, axs = plt.subplots(2, 1, figsize=(10, 5.5), constrained_layout=True, sharex=True)
@@ -286,9 +266,8 @@ def run_sweep(out: Path, what: str, values, seeds, trials: int, overrides: dict,
             s = run_r3(kind, out / f"{what}-{v:g}" / kind, strategies, seeds, trials, over, clock,
                        progress=False)
             conv = {st: [s["per_seed"][f"seed{sd}"]["converged"][st] for sd in seeds] for st in strategies}
-            if what == "l1":
-                conv.setdefault("fl+issgpr", ml_once.get(kind))
-                ml_once.setdefault(kind, conv["fl+issgpr"])
+            if what == "l1":                     # the learner's figures of the first value serve them all
+                conv["fl+issgpr"] = ml_once.setdefault(kind, conv.get("fl+issgpr"))
             l1, ml = float(np.mean(conv["fl+l1"])), float(np.mean(conv["fl+issgpr"]))
             row[kind] = {"fl+l1": l1, "fl+issgpr": ml, "reduction_vs_l1": 1.0 - ml / l1,
                          "per_seed": {f"seed{sd}": {"fl+l1": a, "fl+issgpr": b, "reduction_vs_l1": 1.0 - b / a}
@@ -319,7 +298,7 @@ def plot_sweep(out: Path, summary: dict) -> Path:
     for ax, kind, lab in ((axs[0], "weave", "weave: error"), (axs[1], "yaw", "yaw: speed")):
         ax.plot(x, [r[kind]["reduction_vs_l1"] * 100 for r in rows], "o-", color="tab:green",
                 label="fl+issgpr vs fl+l1 (mean of seeds)")
-        if len(summary.get("seeds", [])) > 1:
+        if len(summary["seeds"]) > 1:
             for sd in rows[0][kind]["per_seed"]:
                 ax.plot(x, [r[kind]["per_seed"][sd]["reduction_vs_l1"] * 100 for r in rows], ".",
                         color="tab:green", alpha=0.5)
@@ -330,7 +309,7 @@ def plot_sweep(out: Path, summary: dict) -> Path:
         ax.set_ylabel(f"{lab}, fl+issgpr lower than fl+l1 (%)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    seeds = ", ".join(str(v) for v in summary.get("seeds", [summary.get("seed")]))
+    seeds = ", ".join(str(v) for v in summary["seeds"])
     fig.suptitle(f"R3: where learning stops paying (seeds {seeds}; dots: each seed)")
     path = out / f"sweep_{what}.png"
     fig.savefig(path, dpi=110)

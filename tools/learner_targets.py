@@ -43,30 +43,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_dialect import frames
 from mavlink_dialect.config import load_config
-from mavlink_dialect.tlog import read_tlog
 from offboard.issgpr import ISSGPR, features_pv, features_pv_yaw
-from tools.report import load_truth
-
-
-def ground_series(run: Path) -> dict:
-    """The poses the ground received (ENU) with the thrust state of the same pose."""
-    odo, vs = {}, {}
-    for _, m in read_tlog(run / "offboard.tlog"):
-        typ = m.get_type()
-        if typ == "ODOMETRY":
-            q = frames.q_ned_frd_to_enu_flu(tuple(m.q))
-            R = np.array(frames.quat_to_rotmat(q))
-            odo[m.time_usec] = (frames.ned_to_enu((m.x, m.y, m.z)), frames.ned_to_enu((m.vx, m.vy, m.vz)),
-                                R[:, 2], float(np.arctan2(R[1, 0], R[0, 0])))
-        elif typ == "FL_VEHICLE_STATE":
-            vs[m.time_usec] = m.u
-    ts = sorted(t for t in odo if t in vs)
-    return {"t": np.array(ts, float) * 1e-6,
-            "p": np.array([odo[t][0] for t in ts]), "v": np.array([odo[t][1] for t in ts]),
-            "z": np.array([odo[t][2] for t in ts]), "psi": np.array([odo[t][3] for t in ts]),
-            "u": np.array([vs[t] for t in ts])}
+from tools.report import load_ground_series, load_truth
 
 
 def true_error(run: Path, s: dict, g_w: np.ndarray, half: float = 0.004) -> np.ndarray:
@@ -84,12 +63,13 @@ def true_error(run: Path, s: dict, g_w: np.ndarray, half: float = 0.004) -> np.n
 
 
 def pairs(s: dict, kind: str, dT: float, g_w: np.ndarray, yaw: bool):
-    """Training pairs ``(X, Y)`` of one run (module docstring)."""
+    """Training pairs ``(X, Y)`` of one run (module docstring), and the time
+    (s) at which each pair is complete, ``T``."""
     h = float(np.median(np.diff(s["t"])))
     n = max(1, int(round(dT / h)))
     acc = s["u"][:, None] * s["z"] + g_w
     xi = (lambda p, v, psi: features_pv_yaw(p, v, psi)) if yaw else (lambda p, v, psi: features_pv(p, v))
-    X, Y = [], []
+    X, Y, T = [], [], []
     if kind == "velocity":
         for i in range(n, len(s["t"])):
             j = i - n
@@ -97,6 +77,7 @@ def pairs(s: dict, kind: str, dT: float, g_w: np.ndarray, yaw: bool):
             psi = np.arctan2(np.sin(s["psi"][i]) + np.sin(s["psi"][j]), np.cos(s["psi"][i]) + np.cos(s["psi"][j]))
             X.append(xi(0.5 * (s["p"][i] + s["p"][j]), 0.5 * (s["v"][i] + s["v"][j]), psi))
             Y.append(y)
+            T.append(s["t"][i])
     elif kind == "position":
         # the second difference of a trajectory whose acceleration is held over each
         # pose period is exactly sum_m w_m acc_m over the 2n periods of [t-2dT, t),
@@ -109,9 +90,10 @@ def pairs(s: dict, kind: str, dT: float, g_w: np.ndarray, yaw: bool):
             y = (s["p"][i] - 2 * s["p"][j] + s["p"][k]) / (Tn * Tn) - w @ acc[k:i]
             X.append(xi(s["p"][j], s["v"][j], s["psi"][j]))
             Y.append(y)
+            T.append(s["t"][i])
     else:
         raise ValueError(f"unknown target kind {kind!r}")
-    return np.array(X), np.array(Y)
+    return np.array(X), np.array(Y), np.array(T)
 
 
 def study(folder: Path, dTs, train, test) -> list[dict]:
@@ -121,7 +103,7 @@ def study(folder: Path, dTs, train, test) -> list[dict]:
     yaw = L.features == "pv_yaw"
     scales = (L.length_scale_pv,) * 6 + ((L.length_scale_yaw,) * 2 if yaw else ())
     g_w = np.array([0.0, 0.0, -cfg.control.gravity])
-    series = {k: ground_series(r) for k, r in runs.items()}
+    series = {k: load_ground_series(r) for k, r in runs.items()}
     st = series[test]
     f_true = true_error(runs[test], st, g_w)
     xi_test = np.array([features_pv_yaw(p, v, psi) if yaw else features_pv(p, v)
@@ -141,10 +123,10 @@ def study(folder: Path, dTs, train, test) -> list[dict]:
         for dT in dTs:
             m = ISSGPR(L.n_features, scales, sigma_f=L.sigma_f, sigma_n=L.sigma_n, seed=L.seed)
             for k in train:
-                X, Y = pairs(series[k], kind, dT, g_w, yaw)
+                X, Y, _ = pairs(series[k], kind, dT, g_w, yaw)
                 m.update(X, Y)
             f, _, _ = m.predict(xi_test)
-            _, Yt = pairs(st, kind, dT, g_w, yaw)
+            _, Yt, _ = pairs(st, kind, dT, g_w, yaw)
             rows.append({"target": kind, "dT": dT, "rms_m_s2": float(np.sqrt(((f - f_true) ** 2).mean())),
                          "target_std_m_s2": float(np.sqrt(((Yt - Yt.mean(axis=0)) ** 2).mean()))})
     return rows

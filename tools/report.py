@@ -46,6 +46,27 @@ def load_truth(path: Path) -> Truth:
     return Truth(a[:, 0] * 1e-6, a[:, 1:4], a[:, 4:7], q, a[:, 11:14], a[:, 14], yaw_of(q))
 
 
+def load_ground_series(run: Path) -> dict:
+    """The poses the ground received in ``run/offboard.tlog``, ENU, with the
+    thrust state of the same pose: arrays ``t`` (s), ``p``, ``v``, ``z`` (body z
+    axis), ``psi`` (yaw, rad) and ``u`` (m/s^2), poses that have both only."""
+    odo, vs = {}, {}
+    for _, m in read_tlog(run / "offboard.tlog"):
+        typ = m.get_type()
+        if typ == "ODOMETRY":
+            q = frames.q_ned_frd_to_enu_flu(tuple(m.q))
+            R = np.array(frames.quat_to_rotmat(q))
+            odo[m.time_usec] = (frames.ned_to_enu((m.x, m.y, m.z)), frames.ned_to_enu((m.vx, m.vy, m.vz)),
+                                R[:, 2], float(np.arctan2(R[1, 0], R[0, 0])))
+        elif typ == "FL_VEHICLE_STATE":
+            vs[m.time_usec] = m.u
+    ts = sorted(t for t in odo if t in vs)
+    return {"t": np.array(ts, float) * 1e-6,
+            "p": np.array([odo[t][0] for t in ts]), "v": np.array([odo[t][1] for t in ts]),
+            "z": np.array([odo[t][2] for t in ts]), "psi": np.array([odo[t][3] for t in ts]),
+            "u": np.array([vs[t] for t in ts])}
+
+
 def load_target(path: Path) -> Target:
     rows = []
     for _, m in read_tlog(path):
