@@ -4,8 +4,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mavlink_dialect.cli_support import run_main
-from mavlink_dialect.config import load_config, parse_set
+from configs.schema import load_config
+from tools.cli import parse_set, run_main, write_stats
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,8 +32,12 @@ def main(argv=None) -> int:
         return main_replay(args.tlog, args.config)
     cfg = load_config(args.config, parse_set(args.set))
     from offboard.node import GroundNode, parse_udpout
-    node = GroundNode(cfg, parse_udpout(args.vehicle), args.out, stats_path=args.stats, timesync=args.timesync)
-    return node.run()
+    node = GroundNode(cfg, parse_udpout(args.vehicle), args.out, timesync=args.timesync)
+    try:
+        return node.run()
+    finally:
+        if args.stats:
+            write_stats(args.stats, node.stats(), "offboard")
 
 
 def entry() -> None:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mavlink_dialect.config import Config
+from configs.schema import Config
 from offboard.cascade import attitude_target
 from offboard.disturbance import make_disturbance_model
 from offboard.feedforward import snap_ff

@@ -7,7 +7,6 @@ timeout. Everything sent in flight is stamped with the pose's time.
 from __future__ import annotations
 
 import gc
-import json
 import select
 import socket
 import sys
@@ -15,8 +14,7 @@ import time
 
 import mavlink_dialect as md
 from mavlink_dialect import frames
-from mavlink_dialect.cli_support import peak_rss_kib
-from mavlink_dialect.config import Config, shared_hash
+from configs.schema import Config, shared_hash
 from mavlink_dialect.tlog import TlogWriter
 from mavlink_dialect.wire import Receiver, enable_signing, load_key, strip_signature, validate
 from offboard.controller import GroundController
@@ -45,7 +43,7 @@ def parse_udpout(spec: str) -> tuple[str, int]:
 
 class GroundNode:
     def __init__(self, cfg: Config, vehicle: tuple[str, int], tlog_path: str,
-                 stats_path: str | None = None, timesync: bool = False):
+                 timesync: bool = False):
         self.cfg = cfg
         # TIMESYNC (realtime): the vehicle clock's offset from ours, so that this log can be
         # stamped with measured times on the vehicle's clock (wall clock at the I/O edge only)
@@ -64,7 +62,6 @@ class GroundNode:
         # the link's sequence numbers stay unbroken
         self.mav_log = md.new_mavlink(md.GROUND_SYSID, md.TRUTH_COMPID)
         self.tlog = TlogWriter(tlog_path)
-        self.stats_path = stats_path
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         self.sock.bind(("0.0.0.0" if vehicle[0] not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))
@@ -240,8 +237,6 @@ class GroundNode:
                 path = save()
                 if path:
                     print(f"offboard: learned model saved to {path}", file=sys.stderr)
-            if self.stats_path:
-                self._write_stats()
 
     def _loop(self) -> None:
         gone = self.cfg.ground.vehicle_gone_s
@@ -341,17 +336,9 @@ class GroundNode:
                            if hasattr(dist, "model") else None),
                "rejected": self.rx.rejects.as_dict(),
                "log_clock": "vehicle (TIMESYNC)" if self.ts_offset_ns is not None else "pose time",
-               "timesync": ({"offset_ns": self.ts_offset_ns, "best_rtt_us": self.ts_best_rtt_ns / 1e3,
-                             "samples": self.ts_samples} if self.timesync else None),
-               "peak_rss_kib": peak_rss_kib()}
+               "timesync": ({"offset_ns": self.ts_offset_ns, "best_rtt_us": (None if self.ts_best_rtt_ns is None else self.ts_best_rtt_ns / 1e3),
+                             "samples": self.ts_samples} if self.timesync else None)}
         if self.compute_s:
             c = np.asarray(self.compute_s) * 1e6
             out["per_pose_us"] = {"median": float(np.median(c)), "p99": float(np.percentile(c, 99))}
         return out
-
-    def _write_stats(self) -> None:
-        try:
-            with open(self.stats_path, "w") as f:
-                json.dump(self.stats(), f, indent=2)
-        except OSError as e:
-            print(f"offboard: cannot write stats {self.stats_path}: {e.strerror}", file=sys.stderr)

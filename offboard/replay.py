@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 
 import mavlink_dialect as md
-from mavlink_dialect.recording import RecordingError, load_recording
+from configs.recording import RecordingError, load_recording
 
 _FLIGHT = ("FL_SNAP_FF", "FL_DISTURBANCE", "FL_ATTITUDE_TARGET", "HEARTBEAT")
 

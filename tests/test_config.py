@@ -4,8 +4,8 @@ import dataclasses
 import pytest
 import yaml
 
-from mavlink_dialect.config import (ConfigError, config_hash, dump_yaml, load_config, parse_set,
-                                    shared_hash, shipped_scenarios)
+from configs.schema import ConfigError, config_hash, dump_yaml, load_config, shared_hash, shipped_scenarios
+from tools.cli import parse_set
 
 
 def test_shipped_scenarios_load():

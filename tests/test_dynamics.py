@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mavlink_dialect.config import load_config
+from configs.schema import load_config
 from vehicle_sil.dynamics import (IdealPlant, Mixer, RotorPlant, allocation_inverse,
                                   allocation_matrix, ideal_derivative, make_plant,
                                   rk4_step, rotation_from_quat, rotor_derivative)

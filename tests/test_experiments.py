@@ -6,9 +6,9 @@ import sys
 
 import pytest
 
-from mavlink_dialect.config import load_config
+from configs.schema import load_config
 from tools.experiments import side_step_metrics
-from tools.quadfl import fly
+from tools.flight import fly
 from tools.report import load_truth
 
 

@@ -2,7 +2,7 @@
 import numpy as np
 
 from mavlink_dialect.tlog import read_tlog
-from tools.quadfl import fly
+from tools.flight import fly
 from tools.report import load_truth
 
 FL_MODE_FLY, FL_MODE_FAILSAFE = 1, 2
@@ -71,7 +71,7 @@ def test_link_options_on_the_command_line(tmp_path):
                         "--out", str(tmp_path), "--loss", "0.1:0.2", "--uplink-latency-ms", "15",
                         "--blackout", "1:0.1"], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
-    from mavlink_dialect.config import load_config
+    from configs.schema import load_config
     cfg = load_config(tmp_path / "config.yaml")
     assert cfg.link.uplink.loss == 0.1 and cfg.link.downlink.loss == 0.2
     assert cfg.link.uplink_latency_ms == 15.0 and cfg.link.uplink.blackouts == ((1.0, 0.1),)

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from mavlink_dialect.config import load_config
+from configs.schema import load_config
 from vehicle_sil.dynamics import IdealPlant, rotation_from_quat
 from vehicle_sil.law import (ThrustState, alpha_xy_body, alpha_z_yaw, fl_step, hover_state,
                              law_params, u_ddot_body, world_frame_law, wrap_pi)

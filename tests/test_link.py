@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from mavlink_dialect.config import load_config
+from configs.schema import load_config
 from vehicle_sil.link import (
     DRAWS_PER_PACKET, PRESETS, DelayLine, Delivery, LinkDirection, LinkParams, apply_corruption,
     load_trace, make_links, make_links_from_params)

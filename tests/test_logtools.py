@@ -11,7 +11,7 @@ import pytest
 import mavlink_dialect as md
 from mavlink_dialect.tlog import TlogWriter, read_tlog
 from tools import logtools as lt
-from tools.quadfl import fly
+from tools.flight import fly
 from vehicle_sil.link import load_trace
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -417,7 +417,7 @@ def test_realtime_run_with_timesync_gives_measured_traces(tmp_path):
     import statistics
 
     from tools.logtools import extract_trace
-    from tools.quadfl import fly
+    from tools.flight import fly
     fly("hover", tmp_path, clock="realtime", overrides={"duration": 2.0}, quiet=True, plot=False)
     g = json.loads((tmp_path / "offboard_stats.json").read_text())
     assert g["log_clock"].startswith("vehicle") and g["timesync"]["samples"] >= 1

@@ -6,9 +6,9 @@ import sys
 
 import pytest
 
-from mavlink_dialect.config import ConfigError, load_config
+from configs.schema import ConfigError, load_config
 from tools.experiments_r3 import run_r3, weave_metrics
-from tools.quadfl import fly
+from tools.flight import fly
 
 SHORT = {"duration": 8.5}          # 1 s hover, 2 s entry, ~1 circuit
 

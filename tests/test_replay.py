@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from tools.quadfl import fly
+from tools.flight import fly
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,7 @@ import pytest
 
 from mavlink_dialect import register_with_mavutil
 from mavlink_dialect.tlog import read_tlog
-from tools.quadfl import fly
+from tools.flight import fly
 from tools.report import load_truth
 
 PY = sys.executable

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mavlink_dialect.config import load_config
+from configs.schema import load_config
 from vehicle_sil.wind import (Dryden3, FanField, FanJet, GaussMarkov3, NoWind, WindDisturbance, WindParams,
                               _benchmark, default_wind_params, make_disturbance, mean_flow_axis)
 

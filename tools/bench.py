@@ -4,7 +4,7 @@ Prints figures, never asserts them (timings depend on the machine and on what
 else runs on it). Four parts, all measured in one run:
 
 1. lockstep speed (simulated s per wall s) of a hover flown with both processes
-   (``tools.quadfl.fly``), for the ideal and the rotor plant, with each
+   (``tools.flight.fly``), for the ideal and the rotor plant, with each
    process's peak memory and the ground's in-flight time per pose;
 2. the onboard law's cost per call (``fl_step``, without and with the thrust
    delay model), the plant step per call for both plants, and the whole vehicle
@@ -97,13 +97,13 @@ class Timer:
 # ------------------------------------------------------- 1. lockstep run ---
 
 # ``peak_rss_kib`` in the stats files is each process's own VmHWM (see
-# ``mavlink_dialect.cli_support.peak_rss_kib``: ``ru_maxrss`` would start from the
+# ``tools.cli.peak_rss_kib``: ``ru_maxrss`` would start from the
 # spawning parent's peak on Linux). Each flight is still launched from a fresh,
 # small Python process, whose own peak is recorded for comparison.
 _LAUNCHER = r"""
 import json, resource, sys
 from pathlib import Path
-from tools.quadfl import FlyError, fly
+from tools.flight import FlyError, fly
 out, over = Path(sys.argv[1]), json.loads(sys.argv[2])
 rec = {"launcher_rss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}
 try:
@@ -126,7 +126,7 @@ def _fly_fresh(tmp: Path, over: dict) -> dict:
 
 
 def bench_lockstep(duration: float) -> dict:
-    from mavlink_dialect.config import load_config
+    from configs.schema import load_config
 
     out = {}
     for plant in ("ideal", "rotors"):
@@ -190,7 +190,7 @@ def bench_vehicle(timer: Timer) -> dict:
 
     import mavlink_dialect as md
     from mavlink_dialect import frames
-    from mavlink_dialect.config import load_config
+    from configs.schema import load_config
     from mavlink_dialect.tlog import TlogWriter
     from vehicle_sil.dynamics import make_plant
     from vehicle_sil.law import ThrustState, fl_step, hover_state, law_params
@@ -325,7 +325,7 @@ def _vehicle_packets():
 
 def bench_ground(timer: Timer) -> dict:
     import mavlink_dialect as md
-    from mavlink_dialect.config import load_config
+    from configs.schema import load_config
     from offboard.controller import GroundController
     from offboard.pose_source import OdometryPoseSource
 
@@ -552,7 +552,7 @@ def bench_learner(quick: bool) -> dict:
     print("\n5. ISSGPR (offboard/issgpr.py), per sample")
     bench_issgpr.main(["--quick"] if quick else [])
     with tempfile.TemporaryDirectory() as d:
-        from tools.quadfl import fly
+        from tools.flight import fly
         s = fly("r3_weave", Path(d) / "run", overrides={"duration": 8.0 if quick else 19.0,
                                                         "strategy": "fl+issgpr"}, quiet=True, plot=False)
     g = s["run"]["ground"]["per_pose_us"]

@@ -1,6 +1,6 @@
 """The paper's results as one command each: ``quadfl experiment r1`` (Fig. 2)
 and ``quadfl experiment r2`` (Fig. 3). Each flies every configuration as its
-own two-process run (``tools.quadfl.fly``) into ``OUT/<name>/``, then writes
+own two-process run (``tools.flight.fly``) into ``OUT/<name>/``, then writes
 ``OUT/summary.json``, prints a table and draws the figures, all from the
 runs' ``SIM_TRUTH``."""
 from __future__ import annotations
@@ -11,20 +11,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_dialect.config import load_config
+from configs.schema import load_config, merge_overrides
+from tools.flight import fly
 from tools.report import load_truth, step_metrics
 
 # the paper's colours (Fig. 2: cascaded blue, reduced orange, FL green)
 COLOURS = {"so3": "tab:blue", "reduced": "tab:orange", "fl": "tab:green"}
 R1_CONTROLLERS = ("so3", "reduced", "fl")
 R2_CONFIGS = (("fl-nodelay", None), ("fl-tau5", 5.0), ("fl-tau10", 10.0), ("fl-tau20", 20.0))
-
-
-def _merge(a: dict, b: dict) -> dict:
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
 
 
 def _progress(i: int, n: int, name: str) -> None:
@@ -34,11 +28,10 @@ def _progress(i: int, n: int, name: str) -> None:
 # ------------------------------------------------------------------- R1 ---
 
 def run_r1(out: Path, overrides: dict, clock: str = "lockstep") -> dict:
-    from tools.quadfl import fly
     rows = {}
     for i, ctl in enumerate(R1_CONTROLLERS, 1):
         _progress(i, len(R1_CONTROLLERS), ctl)
-        over = _merge(overrides, {"controller": ctl})
+        over = merge_overrides(overrides, {"controller": ctl})
         s = fly("r1_step", out / ctl, clock, over, quiet=True, plot=False)
         cfg = load_config(out / ctl / "config.yaml")
         st = step_metrics(load_truth(out / ctl / "vehicle.tlog"), cfg.trajectory.start,
@@ -144,14 +137,13 @@ def side_step_metrics(tr, traj, settle_frac: float = 0.02) -> dict:
 
 def run_r2(out: Path, plants: list[str], overrides: dict, plant_tau: float,
            clock: str = "lockstep") -> dict:
-    from tools.quadfl import fly
     jobs = [(p, name, tau_u) for p in plants for name, tau_u in R2_CONFIGS]
     res: dict = {}
     for i, (plant, name, tau_u) in enumerate(jobs, 1):
         _progress(i, len(jobs), f"{plant}/{name}")
-        over = _merge(overrides, {"plant": plant, "control": {"tau_u": tau_u}})
+        over = merge_overrides(overrides, {"plant": plant, "control": {"tau_u": tau_u}})
         if plant == "ideal":
-            over = _merge(over, {"ideal": {"tau": plant_tau}})
+            over = merge_overrides(over, {"ideal": {"tau": plant_tau}})
         run = out / plant / name
         fly("r2_side_steps", run, clock, over, quiet=True, plot=False)
         cfg = load_config(run / "config.yaml")
@@ -229,13 +221,12 @@ def run_link_sweep(out: Path, overrides: dict, latencies=SWEEP_LATENCY_MS, losse
     L1 estimate compensating (``wind_hover``). A cell breaks down when the
     failsafe trips, the vehicle ends more than 0.1 m from its target, or (the
     step) leaves the line by more than 0.1 m."""
-    from tools.quadfl import fly
     jobs = [(sc, lat, loss) for sc in ("r1_step", "wind_hover") for lat in latencies for loss in losses]
     cells = []
     for i, (sc, lat, loss) in enumerate(jobs, 1):
         name = f"{sc}/lat{lat:g}ms-loss{round(loss * 100)}"
         _progress(i, len(jobs), name)
-        over = _merge(overrides, {"link": {"uplink_latency_ms": lat, "downlink_latency_ms": lat,
+        over = merge_overrides(overrides, {"link": {"uplink_latency_ms": lat, "downlink_latency_ms": lat,
                                            "uplink": {"loss": loss}, "downlink": {"loss": loss}}})
         s = fly(sc, out / name, clock, over, quiet=True, plot=False)
         f = s["figures"]

@@ -12,9 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_dialect.config import load_config
+from configs.schema import load_config, merge_overrides
 from mavlink_dialect.tlog import read_tlog
 from tools.learner_targets import pairs
+from tools.flight import fly
 from tools.report import load_ground_series, load_truth, weave_error
 
 WEAVE_STRATEGIES = ("fl", "fl+l1", "pd+issgpr", "fl+issgpr")
@@ -23,13 +24,6 @@ YAW_STRATEGIES = ("fl", "fl+l1", "fl+issgpr-nodyn", "fl+issgpr")
 COLOURS = {"fl+l1": "tab:blue", "pd+issgpr": "tab:orange", "fl+issgpr-nodyn": "tab:orange",
            "fl+issgpr": "tab:green", "fl": "tab:gray"}
 SCENARIOS = {"weave": "r3_weave", "yaw": "r3_yaw"}
-
-
-def _merge(a: dict, b: dict) -> dict:
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
 
 
 def _say(msg: str) -> None:
@@ -78,7 +72,6 @@ def disturbance_series(run: Path) -> dict:
 
 def run_r3(kind: str, out: Path, strategies, seeds, trials: int, overrides: dict,
            clock: str = "lockstep", progress: bool = True) -> dict:
-    from tools.quadfl import fly
     scenario = SCENARIOS[kind]
     metric = weave_metrics if kind == "weave" else yaw_metrics
     res: dict = {}
@@ -96,7 +89,7 @@ def run_r3(kind: str, out: Path, strategies, seeds, trials: int, overrides: dict
                 i += 1
                 if progress:
                     _say(f"[{i}/{n}] r3-{kind}: seed {seed}, {strat}, trial {k}")
-                over = _merge(overrides, {"strategy": strat, "seed": seed * 1000 + k,
+                over = merge_overrides(overrides, {"strategy": strat, "seed": seed * 1000 + k,
                                           "learner": {"state_in": str(model), "state_out": str(model)}})
                 run = folder / f"trial{k}"
                 fly(scenario, run, clock, over, quiet=True, plot=False)
@@ -257,8 +250,8 @@ def run_sweep(out: Path, what: str, values, seeds, trials: int, overrides: dict,
     rows = []
     ml_once: dict = {}
     for v in values:
-        over = (_merge(overrides, {"wind": {"turbulence": v}}) if what == "turbulence"
-                else _merge(overrides, {"l1": {"omega_c": v}}))
+        over = (merge_overrides(overrides, {"wind": {"turbulence": v}}) if what == "turbulence"
+                else merge_overrides(overrides, {"l1": {"omega_c": v}}))
         row: dict = {"value": v}
         for kind in ("weave", "yaw"):
             _say(f"r3-sweep {what} = {v:g}: {kind}")

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mavlink_dialect.config import load_config
+from configs.schema import load_config
 from offboard.issgpr import ISSGPR, features_pv, features_pv_yaw
 from tools.report import load_ground_series, load_truth
 

@@ -974,6 +974,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from mavlink_dialect.cli_support import run_main
+    from tools.cli import run_main
 
     run_main("logtools", lambda: main(sys.argv[1:]), (LogToolError,))

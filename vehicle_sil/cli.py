@@ -4,8 +4,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from mavlink_dialect.cli_support import bind_udp, run_main
-from mavlink_dialect.config import ConfigError, add_link_options, link_overrides, load_config, parse_set
+from configs.schema import ConfigError, load_config, merge_overrides
+from tools.cli import add_link_options, bind_udp, link_overrides, parse_set, run_main, write_stats
 
 
 def _gcs(spec: str | None):
@@ -15,13 +15,6 @@ def _gcs(spec: str | None):
     if len(parts) != 3 or parts[0] != "udpout" or not parts[2].isdigit() or not 0 < int(parts[2]) < 65536:
         raise ConfigError(f"--gcs expects udpout:HOST:PORT, got '{spec}'")
     return parts[1], int(parts[2])
-
-
-def _deep(a: dict, b: dict) -> dict:
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = _deep(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -54,7 +47,7 @@ def main(argv=None) -> int:
         from vehicle_sil.replay import main_replay
         return main_replay(args.tlog, args.config, args.out)
     over = parse_set(args.set)
-    over = _deep(over, link_overrides(args))
+    over = merge_overrides(over, link_overrides(args))
     if args.duration is not None:
         over["duration"] = args.duration
     if args.seed is not None:
@@ -67,9 +60,13 @@ def main(argv=None) -> int:
     sock = bind_udp(args.host, args.port, RCVBUF_BYTES, "vehicle-sil")
     host, port = sock.getsockname()
     node = VehicleNode(cfg, sock, args.out, clock=args.clock, speed=args.speed, gcs=gcs,
-                       progress=args.progress, stats_path=args.stats)
+                       progress=args.progress)
     print(f"vehicle-sil: listening on udp {host}:{port}", flush=True)
-    return node.run()
+    try:
+        return node.run()
+    finally:
+        if args.stats:
+            write_stats(args.stats, node.stats(), "vehicle-sil")
 
 
 def entry() -> None:

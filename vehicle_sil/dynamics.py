@@ -646,7 +646,7 @@ def _benchmark(n: int = 20000) -> dict:
     import timeit
     from dataclasses import replace
 
-    from mavlink_dialect.config import load_config
+    from configs.schema import load_config
 
     cfg = load_config()
     out = {}

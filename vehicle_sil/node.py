@@ -20,7 +20,6 @@ follows them, so their timing is deterministic too.
 from __future__ import annotations
 
 import gc
-import json
 import math
 import select
 import socket
@@ -32,14 +31,15 @@ import numpy as np
 
 import mavlink_dialect as md
 from mavlink_dialect import frames
-from mavlink_dialect.cli_support import peak_rss_kib
-from mavlink_dialect.config import Config, link_params, shared_hash
+from configs.schema import Config, shared_hash
 from mavlink_dialect.tlog import TlogWriter
 from mavlink_dialect.wire import Receiver, load_key, strip_signature, validate
 from vehicle_sil.attitude import ATTITUDE_LAWS
 from vehicle_sil.dynamics import make_plant, quat_from_yaw
 from vehicle_sil.law import ThrustState, failsafe_s_ff, fl_step, hover_state, law_params
-from vehicle_sil.link import PRESETS, DelayLine, LinkParams, make_links_from_params
+from vehicle_sil import seeds
+from vehicle_sil.link import DelayLine
+from vehicle_sil.link_config import links_from_config
 from vehicle_sil.sensors import DifferencedVelocity, NoiseBlock, perturb_quaternion, perturb_rotation
 from vehicle_sil.wind import make_disturbance
 
@@ -66,41 +66,15 @@ class Counters:
     by_type: dict = field(default_factory=dict)
 
 
-def build_links(cfg: Config):
-    """``(uplink, downlink)`` from ``cfg.link``; the link's random stream is
-    child 2 of the run's seed (children 0 and 1 are the sensors')."""
-    params = []
-    for d in ("uplink", "downlink"):
-        kw = link_params(cfg, d)
-        preset = getattr(cfg.link, d).preset
-        if preset is not None:
-            pr = PRESETS[preset]
-            if kw["rate_bytes_s"] is None:
-                kw["rate_bytes_s"] = pr.rate_bytes_s
-            if kw["overhead_bytes"] == 0:
-                kw["overhead_bytes"] = pr.overhead_bytes
-            if kw["queue_limit_bytes"] is None:
-                kw["queue_limit_bytes"] = pr.queue_limit_bytes
-        try:
-            params.append(LinkParams(**kw))
-        except ValueError as e:
-            raise VehicleError(f"{d}: {e}") from None
-    try:
-        return make_links_from_params(params[0], params[1], np.random.SeedSequence(cfg.seed).spawn(3)[2])
-    except ValueError as e:       # a trace file that cannot be read
-        raise VehicleError(str(e)) from None
-
-
 class VehicleNode:
     def __init__(self, cfg: Config, sock: socket.socket, tlog_path: str, clock: str = "lockstep",
                  speed: float | None = None, gcs: tuple[str, int] | None = None,
-                 progress: bool = False, stats_path: str | None = None):
+                 progress: bool = False):
         self.cfg = cfg
         self.sock = sock
         self.clock = clock
         self.speed = speed
         self.progress = progress
-        self.stats_path = stats_path
         self.mod = md.dialect()
         self.mav = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
         self.mav_truth = md.new_mavlink(md.VEHICLE_SYSID, md.TRUTH_COMPID)
@@ -131,16 +105,17 @@ class VehicleNode:
         self.P = law_params(c, self.dt)
         self.plant = make_plant(cfg)
         self.disturbance = make_disturbance(cfg)
-        self.uplink, self.downlink = build_links(cfg)
+        try:
+            self.uplink, self.downlink = links_from_config(cfg)
+        except ValueError as e:       # a bad link parameter, a trace file that cannot be read
+            raise VehicleError(str(e)) from None
         self.up_line = DelayLine()
         self.down_line = DelayLine()
 
-        ss = np.random.SeedSequence(cfg.seed)
-        s_onboard, s_pose, _s_link = ss.spawn(3)
         sn = cfg.sensors
-        self.onboard_noise = NoiseBlock(np.random.default_rng(s_onboard),
+        self.onboard_noise = NoiseBlock(seeds.rng(cfg.seed, "onboard_sensors"),
                                         [sn.gyro_noise] * 3 + [sn.attitude_noise] * 3)
-        self.pose_noise = NoiseBlock(np.random.default_rng(s_pose),
+        self.pose_noise = NoiseBlock(seeds.rng(cfg.seed, "pose_sensors"),
                                      [sn.position_noise] * 3 + [sn.velocity_noise] * 3
                                      + [sn.attitude_noise] * 3)
         # velocity on the pose: truth plus white noise, or differentiated positions (a mocap ground station)
@@ -690,8 +665,6 @@ class VehicleNode:
                         pass
         finally:
             self.tlog.close()
-            if self.stats_path:
-                self._write_stats()
 
     def stats(self) -> dict:
         wall = (self.wall_end or time.perf_counter()) - (self.wall_start or time.perf_counter())
@@ -704,7 +677,6 @@ class VehicleNode:
             "rejected": self.rx.rejects.as_dict(),
             "uplink": {**self.uplink.stats(), "bytes_per_s": self.uplink.bytes_sent / sim if sim > 0 else None},
             "downlink": {**self.downlink.stats(), "bytes_per_s": self.downlink.bytes_sent / sim if sim > 0 else None},
-            "peak_rss_kib": peak_rss_kib(),
         }
         if self.jitter_us:
             j = np.asarray(self.jitter_us)
@@ -713,10 +685,3 @@ class VehicleNode:
                                        "max": float(j.max()),
                                        "worst": [[int(k) * self.tick_us / 1e6, float(j[k])] for k in worst]}
         return out
-
-    def _write_stats(self) -> None:
-        try:
-            with open(self.stats_path, "w") as f:
-                json.dump(self.stats(), f, indent=2)
-        except OSError as e:
-            print(f"vehicle-sil: cannot write stats {self.stats_path}: {e.strerror}", file=sys.stderr)

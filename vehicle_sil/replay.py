@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 
 import mavlink_dialect as md
-from mavlink_dialect.recording import RecordingError, load_recording
+from configs.recording import RecordingError, load_recording
 from mavlink_dialect.tlog import read_tlog
 
 

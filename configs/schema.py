@@ -263,6 +263,15 @@ def _merge(base: dict, over: Mapping, where: str) -> dict:
     return out
 
 
+def merge_overrides(a: Mapping, b: Mapping) -> dict:
+    """Two override mappings as one, ``b`` winning key by key at every depth
+    (checked against the schema only when loaded)."""
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = merge_overrides(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
+    return out
+
+
 def _convert(cls: type, data: Mapping, where: str) -> Any:
     kwargs = {}
     for f in fields(cls):
@@ -377,27 +386,6 @@ def load_config(scenario: str | Path | None = None, overrides: Mapping | None = 
     return cfg
 
 
-def parse_set(items: list[str]) -> dict:
-    """``["control.k3=200", "plant=rotors"]`` -> nested mapping (values parsed as YAML)."""
-    out: dict = {}
-    for item in items:
-        if "=" not in item:
-            raise ConfigError(f"--set expects KEY=VALUE, got '{item}'")
-        key, _, raw = item.partition("=")
-        try:
-            val = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            raise ConfigError(f"--set {key}: cannot parse value '{raw}'") from None
-        node = out
-        parts = key.strip().split(".")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"--set {key}: '{p}' is set twice")
-        node[parts[-1]] = val
-    return out
-
-
 def to_dict(cfg: Any) -> Any:
     """A plain nested dict (tuples as lists), the resolved configuration to dump."""
     if dataclasses.is_dataclass(cfg):
@@ -405,20 +393,6 @@ def to_dict(cfg: Any) -> Any:
     if isinstance(cfg, tuple):
         return [to_dict(x) for x in cfg]
     return cfg
-
-
-def link_params(cfg: "Config", direction: str) -> dict:
-    """Keyword arguments of ``vehicle_sil.link.LinkParams`` for one direction
-    (``'uplink'`` | ``'downlink'``); a preset fills the radio's rate, framing
-    overhead and queue limit where those are null."""
-    d = getattr(cfg.link, direction)
-    out = {"latency_ms": getattr(cfg.link, f"{direction}_latency_ms"), "jitter_ms": d.jitter_ms,
-           "jitter_dist": d.jitter_dist if d.jitter_ms > 0 else "none", "in_order": d.in_order,
-           "loss": d.loss, "burst_len": d.burst_len, "duplicate": d.duplicate, "corrupt": d.corrupt,
-           "rate_bytes_s": d.rate_bytes_s, "overhead_bytes": int(d.overhead_bytes),
-           "queue_limit_bytes": None if d.queue_limit_bytes is None else int(d.queue_limit_bytes),
-           "blackouts": d.blackouts, "trace": d.trace}
-    return out
 
 
 def dump_yaml(cfg: Config) -> str:
@@ -438,65 +412,3 @@ def shared_hash(cfg: Config) -> int:
 def config_hash(cfg: Config) -> int:
     """Hash of the whole resolved configuration (provenance in summary.json)."""
     return _hash(to_dict(cfg))
-
-
-# ------------------------------------------------------- link options ---
-# The link on the command line of `quadfl fly` and `vehicle-sil run`: a value
-# UP:DOWN sets the two directions apart, a single value both.
-
-def add_link_options(ap) -> None:
-    g = ap.add_argument_group("link emulation (UP:DOWN sets the directions apart, one value both)")
-    g.add_argument("--uplink-latency-ms", type=float, metavar="MS")
-    g.add_argument("--downlink-latency-ms", type=float, metavar="MS")
-    g.add_argument("--jitter-ms", metavar="MS[:MS]")
-    g.add_argument("--loss", metavar="P[:P]", help="loss probability")
-    g.add_argument("--burst-len", metavar="N[:N]", help="mean loss burst length (Gilbert-Elliott)")
-    g.add_argument("--blackout", action="append", default=[], metavar="START:DURATION",
-                   help="s: cut the uplink (repeatable)")
-    g.add_argument("--link-trace", metavar="CSV[:CSV]", help="per-packet delays and losses from a trace")
-    g.add_argument("--link-preset", metavar="NAME[:NAME]", help="radio-2g4 | telemetry-57k6")
-
-
-def _split(opt: str, raw: str, conv) -> tuple:
-    parts = raw.split(":")
-    if len(parts) not in (1, 2) or not all(parts):
-        raise ConfigError(f"--{opt} expects VALUE or UP:DOWN, got '{raw}'")
-    try:
-        vals = [conv(p) for p in parts]
-    except ValueError:
-        raise ConfigError(f"--{opt}: cannot read '{raw}'") from None
-    return (vals[0], vals[-1])
-
-
-def link_overrides(args) -> dict:
-    """A nested override mapping from the link options of :func:`add_link_options`."""
-    up: dict = {}
-    down: dict = {}
-    link: dict = {}
-    if args.uplink_latency_ms is not None:
-        link["uplink_latency_ms"] = args.uplink_latency_ms
-    if args.downlink_latency_ms is not None:
-        link["downlink_latency_ms"] = args.downlink_latency_ms
-    for opt, key, conv in (("jitter_ms", "jitter_ms", float), ("loss", "loss", float),
-                           ("burst_len", "burst_len", float), ("link_trace", "trace", str),
-                           ("link_preset", "preset", str)):
-        raw = getattr(args, opt)
-        if raw is not None:
-            u, d = _split(opt.replace("_", "-"), raw, conv)
-            up[key], down[key] = u, d
-    if args.blackout:
-        bo = []
-        for raw in args.blackout:
-            parts = raw.split(":")
-            try:
-                if len(parts) != 2:
-                    raise ValueError
-                bo.append([float(parts[0]), float(parts[1])])
-            except ValueError:
-                raise ConfigError(f"--blackout expects START:DURATION in seconds, got '{raw}'") from None
-        up["blackouts"] = bo
-    if up:
-        link["uplink"] = up
-    if down:
-        link["downlink"] = down
-    return {"link": link} if link else {}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mavlink_dialect.config import Config, ConfigError, load_config
+from configs.schema import Config, ConfigError, load_config
 from mavlink_dialect.tlog import TlogError, read_tlog
 
 

@@ -1,0 +1,174 @@
+"""What every command-line front end shares (``quadfl``, ``vehicle-sil``,
+``offboard``): one clear line for a user's mistake, never a traceback (unless
+QUADFL_DEBUG is set), the exit codes, the UDP bind with its clear errors,
+``--set KEY=VALUE`` and the link-emulation options. Argparse and process
+plumbing only: no maths, nothing a flight's behaviour depends on."""
+from __future__ import annotations
+
+import errno
+import os
+import sys
+import traceback
+from typing import Callable
+
+import yaml
+
+from configs.schema import ConfigError
+
+EXIT_USAGE = 2
+
+
+def run_main(prog: str, main: Callable[[], int], user_errors: tuple[type, ...] = ()) -> None:
+    """Call ``main`` and exit with its code; user errors become one line."""
+    try:
+        code = main()
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        code = 130
+    except (ConfigError, *user_errors) as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        code = EXIT_USAGE
+    except OSError as e:
+        if e.errno == errno.EADDRINUSE:
+            print(f"{prog}: address in use: {e.filename or ''}{e.strerror}", file=sys.stderr)
+        else:
+            where = f" {e.filename}" if e.filename else ""
+            print(f"{prog}: {e.strerror or e}{where}", file=sys.stderr)
+        code = EXIT_USAGE
+    except SystemExit:
+        raise
+    except BaseException as e:  # noqa: BLE001 - the last line of defence before a user's terminal
+        if os.environ.get("QUADFL_DEBUG"):
+            traceback.print_exc()
+        print(f"{prog}: internal error: {type(e).__name__}: {e} (set QUADFL_DEBUG=1 for the traceback)",
+              file=sys.stderr)
+        code = 70
+    sys.exit(code)
+
+
+def bind_udp(host: str, port: int, rcvbuf: int, prog: str):
+    """A non-blocking UDP socket bound to ``host:port`` (0: a free port)."""
+    import socket
+
+    if not 0 <= port < 65536:
+        raise ConfigError(f"--port {port} is out of range 0-65535")
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+    try:
+        s.bind((host, port))
+    except OSError as e:
+        s.close()
+        if e.errno == errno.EADDRINUSE:
+            raise OSError(errno.EADDRINUSE, f"UDP port {host}:{port} is in use (pick another --port, or 0 for a free one)") from None
+        raise OSError(e.errno, f"cannot bind UDP {host}:{port}: {e.strerror}") from None
+    s.setblocking(False)
+    return s
+
+
+def write_stats(path: str, stats: dict, prog: str) -> None:
+    """A process's run statistics as JSON, with its peak memory."""
+    import json
+
+    try:
+        with open(path, "w") as f:
+            json.dump({**stats, "peak_rss_kib": peak_rss_kib()}, f, indent=2)
+    except OSError as e:
+        print(f"{prog}: cannot write stats {path}: {e.strerror}", file=sys.stderr)
+
+
+def peak_rss_kib() -> int:
+    """This process's peak resident memory, KiB. ``VmHWM`` from /proc where it
+    exists: ``ru_maxrss`` of a child started by ``subprocess`` starts from its
+    parent's peak on Linux, so it overstates a small process started by a big one."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
+def parse_set(items: list[str]) -> dict:
+    """``["control.k3=200", "plant=rotors"]`` -> nested mapping (values parsed as YAML)."""
+    out: dict = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--set expects KEY=VALUE, got '{item}'")
+        key, _, raw = item.partition("=")
+        try:
+            val = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            raise ConfigError(f"--set {key}: cannot parse value '{raw}'") from None
+        node = out
+        parts = key.strip().split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {key}: '{p}' is set twice")
+        node[parts[-1]] = val
+    return out
+
+
+# ------------------------------------------------------- link options ---
+# The link on the command line of `quadfl fly` and `vehicle-sil run`: a value
+# UP:DOWN sets the two directions apart, a single value both.
+
+def add_link_options(ap) -> None:
+    g = ap.add_argument_group("link emulation (UP:DOWN sets the directions apart, one value both)")
+    g.add_argument("--uplink-latency-ms", type=float, metavar="MS")
+    g.add_argument("--downlink-latency-ms", type=float, metavar="MS")
+    g.add_argument("--jitter-ms", metavar="MS[:MS]")
+    g.add_argument("--loss", metavar="P[:P]", help="loss probability")
+    g.add_argument("--burst-len", metavar="N[:N]", help="mean loss burst length (Gilbert-Elliott)")
+    g.add_argument("--blackout", action="append", default=[], metavar="START:DURATION",
+                   help="s: cut the uplink (repeatable)")
+    g.add_argument("--link-trace", metavar="CSV[:CSV]", help="per-packet delays and losses from a trace")
+    g.add_argument("--link-preset", metavar="NAME[:NAME]", help="radio-2g4 | telemetry-57k6")
+
+
+def _split(opt: str, raw: str, conv) -> tuple:
+    parts = raw.split(":")
+    if len(parts) not in (1, 2) or not all(parts):
+        raise ConfigError(f"--{opt} expects VALUE or UP:DOWN, got '{raw}'")
+    try:
+        vals = [conv(p) for p in parts]
+    except ValueError:
+        raise ConfigError(f"--{opt}: cannot read '{raw}'") from None
+    return (vals[0], vals[-1])
+
+
+def link_overrides(args) -> dict:
+    """A nested override mapping from the link options of :func:`add_link_options`."""
+    up: dict = {}
+    down: dict = {}
+    link: dict = {}
+    if args.uplink_latency_ms is not None:
+        link["uplink_latency_ms"] = args.uplink_latency_ms
+    if args.downlink_latency_ms is not None:
+        link["downlink_latency_ms"] = args.downlink_latency_ms
+    for opt, key, conv in (("jitter_ms", "jitter_ms", float), ("loss", "loss", float),
+                           ("burst_len", "burst_len", float), ("link_trace", "trace", str),
+                           ("link_preset", "preset", str)):
+        raw = getattr(args, opt)
+        if raw is not None:
+            u, d = _split(opt.replace("_", "-"), raw, conv)
+            up[key], down[key] = u, d
+    if args.blackout:
+        bo = []
+        for raw in args.blackout:
+            parts = raw.split(":")
+            try:
+                if len(parts) != 2:
+                    raise ValueError
+                bo.append([float(parts[0]), float(parts[1])])
+            except ValueError:
+                raise ConfigError(f"--blackout expects START:DURATION in seconds, got '{raw}'") from None
+        up["blackouts"] = bo
+    if up:
+        link["uplink"] = up
+    if down:
+        link["downlink"] = down
+    return {"link": link} if link else {}

@@ -1,0 +1,162 @@
+"""One flight: the two processes started on free UDP ports of 127.0.0.1,
+flown to the end, stopped, and the run folder written (``config.yaml``, both
+tlogs, both stats, ``summary.json``, ``flight.png``). ``quadfl fly``, the
+experiments and the benchmarks all fly through :func:`fly`."""
+from __future__ import annotations
+
+import json
+import os
+import select
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from configs.schema import config_hash, dump_yaml, load_config
+from tools.provenance import commit, versions
+from tools.report import plot_flight, summarize
+
+READY_TIMEOUT_S = 30.0
+
+
+class FlyError(RuntimeError):
+    pass
+
+
+def _forward(stream, prefix_filter, sink, lines: list) -> None:
+    for line in iter(stream.readline, ""):
+        lines.append(line.rstrip("\n"))
+        if prefix_filter(line):
+            sink.write(line)
+            sink.flush()
+    stream.close()
+
+
+def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | None = None,
+        speed: float | None = None, gcs: str | None = None, quiet: bool = False,
+        plot: bool = True) -> dict:
+    """Fly one scenario with both processes; return the summary (also written)."""
+    cfg = load_config(scenario, overrides)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg_path = out / "config.yaml"
+    cfg_path.write_text(dump_yaml(cfg))
+    env = dict(os.environ)
+    py = sys.executable
+    vcmd = [py, "-m", "vehicle_sil.cli", "run", "--config", str(cfg_path), "--port", "0",
+            "--out", str(out / "vehicle.tlog"), "--clock", clock,
+            "--stats", str(out / "vehicle_stats.json")]
+    if not quiet:
+        vcmd.append("--progress")
+    if speed is not None:
+        vcmd += ["--speed", str(speed)]
+    if gcs is not None:
+        vcmd += ["--gcs", gcs]
+    show = (lambda line: False) if quiet else (lambda line: True)
+    wall0 = time.perf_counter()
+    veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    v_err: list[str] = []
+    te = threading.Thread(target=_forward, args=(veh.stderr, show, sys.stderr, v_err), daemon=True)
+    te.start()
+    # the vehicle prints the port it bound (it asked the OS for a free one)
+    port = None
+    t_end = time.monotonic() + READY_TIMEOUT_S
+    while port is None:
+        left = t_end - time.monotonic()
+        if left <= 0 or veh.poll() is not None:
+            break
+        r, _, _ = select.select([veh.stdout], [], [], left)
+        if r:
+            line = veh.stdout.readline()
+            if not line:
+                break
+            if "listening on udp" in line:
+                port = int(line.rsplit(":", 1)[1])
+    if port is None:
+        veh.kill()
+        veh.wait()
+        te.join(timeout=2)
+        raise FlyError("the vehicle process did not start" + (f": {v_err[-1]}" if v_err else ""))
+    tv = threading.Thread(target=_forward, args=(veh.stdout, show, sys.stdout, []), daemon=True)
+    tv.start()
+    gcmd = [py, "-m", "offboard.cli", "run", "--config", str(cfg_path), "--vehicle",
+            f"udpout:127.0.0.1:{port}", "--out", str(out / "offboard.tlog"),
+            "--stats", str(out / "offboard_stats.json")] + (["--timesync"] if clock == "realtime" else [])
+    gnd = subprocess.Popen(gcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    g_err: list[str] = []
+    tg = threading.Thread(target=_forward, args=(gnd.stderr, show, sys.stderr, g_err), daemon=True)
+    tg.start()
+    try:
+        rv = veh.wait()
+        rg = gnd.wait(timeout=30)
+    except KeyboardInterrupt:
+        # the children got the same SIGINT and close their logs themselves
+        veh.wait()
+        gnd.wait()
+        raise
+    except subprocess.TimeoutExpired:
+        gnd.kill()
+        gnd.wait()
+        rg = -9
+    for t in (te, tv, tg):
+        t.join(timeout=5)
+    wall = time.perf_counter() - wall0
+    if rv != 0 or rg != 0:
+        lines = [l for l in v_err + g_err if l.startswith(("vehicle-sil:", "offboard:"))]
+        raise FlyError(f"the flight failed (vehicle exit {rv}, ground exit {rg})"
+                       + (f": {lines[-1]}" if lines else ""))
+    return finish_run(out, cfg, clock, wall, plot=plot)
+
+
+def finish_run(out: Path, cfg, clock: str, wall_s: float, plot: bool = True) -> dict:
+    vstats = json.loads((out / "vehicle_stats.json").read_text())
+    gstats = json.loads((out / "offboard_stats.json").read_text())
+    summary = {
+        "figures": summarize(out, cfg),
+        "run": {"clock": clock, "seed": cfg.seed, "config_hash": f"{config_hash(cfg):016x}",
+                "plant": cfg.plant, "controller": cfg.controller,
+                "speed_sim_per_wall": vstats.get("speed"), "wall_s_total": wall_s,
+                "vehicle": vstats, "ground": gstats},
+        "provenance": {"commit": commit(), **versions()},
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    if plot:
+        plot_flight(out, out / "flight.png", title=f"{out.name}: {cfg.controller} on the {cfg.plant} plant, {clock}")
+    return summary
+
+
+def print_summary(out: Path, s: dict) -> None:
+    f = s["figures"]
+    r = s["run"]
+    print(f"\nflight: {r['controller']} on the {r['plant']} plant, {r['clock']}, seed {r['seed']}, "
+          f"{f['flown_s']:.2f} s simulated at {r['speed_sim_per_wall'] or 0:.1f}x real time")
+    if "step" in f:
+        st = f["step"]
+        print(f"  straight line: max cross-track {st.get('max_cross_track_m', 0) * 1000:.2f} mm, "
+              f"max vertical {st.get('max_vertical_dev_m', 0) * 1000:.2f} mm")
+        print(f"  along the step: overshoot {st.get('overshoot_m', 0):.3f} m, 95 % at "
+              f"{st.get('t95_s') if st.get('t95_s') is not None else float('nan'):.2f} s after the step")
+        print(f"  at the end: position error {st['final_position_error_m'] * 1000:.2f} mm, "
+              f"yaw error {st['final_yaw_error_rad']:.4f} rad")
+    if "hover" in f:
+        h = f["hover"]
+        print(f"  hover: max error {h['max_position_error_m'] * 1000:.2f} mm, "
+              f"rms {h['rms_position_error_m'] * 1000:.2f} mm")
+    if "weave" in f and f["weave"]["mean_error_m"] is not None:
+        wv = f["weave"]
+        per = ", ".join(f"{c * 1000:.1f}" for c in wv["per_circuit_m"])
+        print(f"  weave: mean error {wv['mean_error_m'] * 1000:.1f} mm from the entry on; per circuit: {per} mm")
+    if "step" not in f and "hover" not in f and "rms_position_error_m" in f:
+        print(f"  tracking: rms error {f['rms_position_error_m'] * 1000:.1f} mm, "
+              f"max {f['max_position_error_m'] * 1000:.1f} mm")
+    lat = r["vehicle"].get("tick_lateness_us")
+    if lat:
+        print(f"  realtime loop: tick lateness median {lat['median']:.0f} us, p99 {lat['p99']:.0f} us, "
+              f"max {lat['max']:.0f} us, {r['vehicle']['counters']['late_ticks']} late ticks")
+    print(f"files: {out}/ (vehicle.tlog, offboard.tlog, config.yaml, summary.json"
+          f"{', flight.png' if (out / 'flight.png').exists() else ''})")
+
+
+def default_out(name: str) -> Path:
+    stem = Path(name).stem
+    return Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
