@@ -116,7 +116,9 @@ vehicle_process:
   watchdog_s: 3.0             # s of wall time without an awaited answer before lockstep declares the ground lost (failsafe)
   hello_timeout_s: 30.0       # s of wall time the vehicle waits for a ground before giving up
   gcs_rate_hz: 20.0           # ATTITUDE and LOCAL_POSITION_NED rate to the ground-station endpoint (--gcs)
-  failsafe_descent_rate: 0.5  # m/s, bounded descent speed in failsafe
+  failsafe_descent_rate: 0.5  # m/s, the descent speed the failsafe holds (PX4's MPC_LAND_SPEED default is 0.7 m/s)
+  failsafe_speed_gain: 2.0    # 1/s, failsafe vertical loop: acceleration command per m/s of speed error (time constant 0.5 s; PX4's MPC_Z_VEL_P_ACC default is 4.0, halved here because the speed is integrated from the IMU alone and drifts)
+  failsafe_accel_max: 2.0     # m/s^2, bound on the failsafe's vertical acceleration command (about 0.2 g; PX4 bounds its vertical acceleration by MPC_ACC_DOWN_MAX = 3 and MPC_ACC_UP_MAX = 4 by default)
   command_hold_s: 0.2         # s without a valid FL_SNAP_FF before failsafe (PX4 COM_OF_LOSS_T-like)
 
 learner:                      # ISSGPR (offboard/issgpr.py; paper section III.C, Gijsberts and Metta 2013)

@@ -175,6 +175,8 @@ class VehicleProcess:
     hello_timeout_s: float = _f(rng=(0.1, 86400.0))
     gcs_rate_hz: float = _f(rng=(0.1, 500.0))
     failsafe_descent_rate: float = _f(rng=(0.0, 5.0))
+    failsafe_speed_gain: float = _f(rng=(0.01, 100.0))
+    failsafe_accel_max: float = _f(rng=(0.01, 50.0))
     command_hold_s: float = _f(rng=(0.005, 60.0))
 
 

@@ -9,7 +9,9 @@ exits 1 if any differ. A refactor that claims "behaviour does not change"
 shows it with this command.
 
 The flights: the paper's R1 step, the R3 weave with the learner (``fl+issgpr``,
-fans, turbulence, plate) and the R1 step over a lossy, jittery, reordering link.
+fans, turbulence, plate), the R1 step over a lossy, jittery, reordering link,
+the R1 step with the cascaded SO(3) baseline on the rotor plant, and a hover
+whose uplink is cut for 0.5 s (the failsafe and the recovery).
 """
 from __future__ import annotations
 
@@ -27,6 +29,8 @@ FLIGHTS = {
     "r3_weave": ["r3_weave"],
     "lossy_r1_step": ["r1_step", "--loss", "0.2:0.1", "--jitter-ms", "4:2", "--burst-len", "2",
                       "--set", "link.uplink.jitter_dist=exponential", "--set", "link.uplink.in_order=false"],
+    "so3_r1_step": ["r1_step", "--set", "controller=so3", "--set", "plant=rotors"],
+    "failsafe_hover": ["hover", "--blackout", "3:0.5", "--duration", "8"],
 }
 
 

@@ -139,9 +139,13 @@ def ideal_derivative(x: Sequence[float], cmd: tuple, params: tuple) -> tuple:
 class _RigidBody:
     """What both plants share: the flat state ``_x`` (p_w, v_w, q_wb, omega_b
     first, plant-specific parts after), the last external force, and the
-    accessors read from them. Subclasses provide ``u``."""
+    accessors read from them. Subclasses provide ``u``.
 
-    __slots__ = ("_x", "_inv_mass", "_f_ext_w")
+    ``vehicle.thrust_error`` is an unmodelled thrust error (a thrust
+    coefficient off by that fraction): the rotors make ``1 + thrust_error``
+    times the commanded thrust, which the law does not know of."""
+
+    __slots__ = ("_x", "_inv_mass", "_f_ext_w", "_thrust_gain")
 
     # -- read-only state ------------------------------------------------
     @property
@@ -214,6 +218,7 @@ class IdealPlant(_RigidBody):
         self._lag = tau is not None
         self._params = (float(gravity), float(tau) if tau is not None else 0.0)
         self._inv_mass = 1.0 / vehicle.mass
+        self._thrust_gain = 1.0 + getattr(vehicle, "thrust_error", 0.0)
         px, py, pz = (float(c) for c in p0_w)
         self._x = (px, py, pz, 0.0, 0.0, 0.0) + quat_from_yaw(float(yaw0)) + (0.0, 0.0, 0.0, float(gravity))
         self._f_ext_w = _ZERO3
@@ -235,7 +240,8 @@ class IdealPlant(_RigidBody):
             Step length, s (> 0).
         u_cmd : float
             Desired thrust acceleration along body z, m/s^2 (u^des of eq. ``sys2``).
-            Not limited: the ideal plant has no actuator bounds.
+            Not limited: the ideal plant has no actuator bounds. The plant
+            makes ``(1 + vehicle.thrust_error)`` times it.
         alpha_b : sequence of 3 float
             Body angular acceleration, rad/s^2, applied directly.
         f_ext_w : sequence of 3 float
@@ -243,7 +249,7 @@ class IdealPlant(_RigidBody):
         """
         if not dt > 0.0:
             raise ValueError(f"dt must be positive, got {dt!r}")
-        u_cmd = float(u_cmd)
+        u_cmd = float(u_cmd) * self._thrust_gain
         ax, ay, az = float(alpha_b[0]), float(alpha_b[1]), float(alpha_b[2])
         fx, fy, fz = float(f_ext_w[0]), float(f_ext_w[1]), float(f_ext_w[2])
         im = self._inv_mass
@@ -511,6 +517,7 @@ class RotorPlant(_RigidBody):
                         1.0 / vehicle.rotor_time_constant)
         self._mixer = Mixer(vehicle)
         self._inv_mass = 1.0 / m
+        self._thrust_gain = 1.0 + getattr(vehicle, "thrust_error", 0.0)
         self._k_f = kf
         f_h = self._mixer.M[0][0] * (m * g)           # = m g / 4, as the mixer computes it
         self._f_cmd = (f_h,) * 4
@@ -548,7 +555,8 @@ class RotorPlant(_RigidBody):
             Step length, s (> 0).
         u_cmd : float
             Desired thrust acceleration along body z, m/s^2 (collective thrust
-            over the nominal mass).
+            over the nominal mass). The rotors make ``(1 + vehicle.thrust_error)``
+            times it.
         alpha_b : sequence of 3 float
             Desired body angular acceleration, rad/s^2.
         f_ext_w : sequence of 3 float
@@ -558,7 +566,7 @@ class RotorPlant(_RigidBody):
             raise ValueError(f"dt must be positive, got {dt!r}")
         x = self._x
         mixer = self._mixer
-        f, sat = mixer.thrusts(float(u_cmd), float(alpha_b[0]), float(alpha_b[1]),
+        f, sat = mixer.thrusts(float(u_cmd) * self._thrust_gain, float(alpha_b[0]), float(alpha_b[1]),
                                float(alpha_b[2]), x[10], x[11], x[12])
         w_cmd = mixer.speeds(f)
         fx, fy, fz = float(f_ext_w[0]), float(f_ext_w[1]), float(f_ext_w[2])

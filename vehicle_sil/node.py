@@ -20,7 +20,6 @@ follows them, so their timing is deterministic too.
 from __future__ import annotations
 
 import gc
-import math
 import select
 import socket
 import sys
@@ -36,10 +35,11 @@ from mavlink_dialect.tlog import TlogWriter
 from mavlink_dialect.wire import Receiver, load_key, strip_signature, validate
 from vehicle_sil.attitude import ATTITUDE_LAWS
 from vehicle_sil.dynamics import make_plant, quat_from_yaw
-from vehicle_sil.law import ThrustState, failsafe_s_ff, fl_step, hover_state, law_params
+from vehicle_sil.law import law_params
 from vehicle_sil import seeds
 from vehicle_sil.link import DelayLine
 from vehicle_sil.link_config import links_from_config
+from vehicle_sil.onboard import ACCEPTED, FAILSAFE, MODE_NAMES, STALE, TOO_OLD, FailsafeGains, Onboard
 from vehicle_sil.sensors import DifferencedVelocity, NoiseBlock, perturb_quaternion, perturb_rotation
 from vehicle_sil.wind import make_disturbance
 
@@ -125,24 +125,16 @@ class VehicleNode:
         self.pose_cov = self._cov21(pv, av)
         self.vel_cov = self._cov21(vv, gv)
 
-        # law inputs and memory
-        self.thrust = hover_state(c.gravity)
-        self.s_ff_w = (0.0, 0.0, 0.0)
+        # the onboard stack (modes, command validity, failsafe, law): pure, vehicle_sil/onboard.py
         psi0 = cfg.trajectory.start[3]
-        self.yaw_ref = (psi0, 0.0, 0.0)
-        self.hold_us = int(cfg.vehicle_process.command_hold_s * 1e6)
-        self.cmd_time = -1           # time_usec of the newest accepted command
-        self.cmd_tick_us = None      # vehicle time it was delivered
-        # the cascaded baselines: attitude target from the ground, attitude loop onboard
+        vp = cfg.vehicle_process
         self.cascaded = cfg.controller != "fl"
         self.cmd_type = "FL_ATTITUDE_TARGET" if self.cascaded else "FL_SNAP_FF"
-        self.att_law = ATTITUDE_LAWS.get(cfg.controller)
-        self.att_target = (quat_from_yaw(psi0), (0.0, 0.0, 0.0), c.gravity)   # hold: level, hover thrust
+        self.onboard = Onboard(
+            self.P, int(vp.command_hold_s * 1e6),
+            FailsafeGains(vp.failsafe_speed_gain, vp.failsafe_accel_max, vp.failsafe_descent_rate),
+            psi0, quat_from_yaw(psi0), ATTITUDE_LAWS.get(cfg.controller), c.k_theta, c.k_omega)
         self.f_e = (0.0, 0.0, 0.0)
-        self.mode = self.mod.FL_MODE_HOLD
-        self.fs_vz = 0.0             # failsafe: IMU-integrated vertical speed since entry
-        self.fs_entry = None         # failsafe: when it began (None: not in failsafe)
-        self.fs_yaw = (0.0, 0.0, 0.0)  # failsafe: the heading held
         self.u_sat = None
 
         # lockstep bookkeeping
@@ -192,19 +184,18 @@ class VehicleNode:
 
     def _heartbeat(self):
         m = self.mod
+        mode = self.onboard.mode
         status = {m.FL_MODE_HOLD: m.MAV_STATE_STANDBY, m.FL_MODE_FLY: m.MAV_STATE_ACTIVE,
-                  m.FL_MODE_FAILSAFE: m.MAV_STATE_CRITICAL}[self.mode]
+                  m.FL_MODE_FAILSAFE: m.MAV_STATE_CRITICAL}[mode]
         base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m.MAV_MODE_FLAG_SAFETY_ARMED | m.MAV_MODE_FLAG_GUIDED_ENABLED
         return m.MAVLink_heartbeat_message(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_GENERIC, base,
-                                           self.mode, status, 3)
+                                           mode, status, 3)
 
-    def _set_mode(self, mode: int, why: str) -> None:
-        if mode == self.mode:
-            return
-        self.mode = mode
+    def _announce_mode(self) -> None:
+        """Say on the link that the onboard mode changed, and why."""
+        ob = self.onboard
         self.c.mode_changes += 1
-        names = {self.mod.FL_MODE_HOLD: "HOLD", self.mod.FL_MODE_FLY: "FLY", self.mod.FL_MODE_FAILSAFE: "FAILSAFE"}
-        self._statustext(f"mode {names[mode]}: {why}", 4 if mode == self.mod.FL_MODE_FAILSAFE else 6)
+        self._statustext(f"mode {MODE_NAMES[ob.mode]}: {ob.why}", 4 if ob.mode == FAILSAFE else 6)
 
     # ------------------------------------------------------------ receive --
     def _drain(self, t_now_us: int) -> None:
@@ -348,27 +339,22 @@ class VehicleNode:
             self._log(t_us, strip_signature(buf, msg.crc_extra) if buf[2] & 1 else buf)
             typ = msg.get_type()
             if typ == self.cmd_type:
-                if msg.time_usec <= self.cmd_time:
-                    self.c.rx_stale += 1
-                    continue
-                if t_us - msg.time_usec > self.hold_us:
-                    self.c.rx_too_old += 1     # computed from a pose older than the hold time: not valid
-                    continue
-                if msg.time_usec > t_us:
-                    # from a pose in our future: no ground can have seen it (a forged pose
-                    # answered by a genuine ground); taking it would lock out every real command
-                    self.rx.rejects.absurd += 1
-                    continue
-                self.cmd_time = msg.time_usec
-                self.cmd_tick_us = t_us
+                ob = self.onboard
+                mode = ob.mode
                 if self.cascaded:
-                    self.att_target = (tuple(msg.q_d), tuple(msg.omega_d), msg.u_d)
+                    v = ob.offer_attitude(msg.time_usec, t_us, tuple(msg.q_d), tuple(msg.omega_d), msg.u_d)
                 else:
-                    self.s_ff_w = tuple(msg.s_ff)
-                    self.yaw_ref = (msg.psi, msg.psi_dot, msg.psi_ddot)
-                self.c.snap_accepted += 1
-                if self.mode != self.mod.FL_MODE_FLY:
-                    self._set_mode(self.mod.FL_MODE_FLY, "commands from the ground")
+                    v = ob.offer_snap(msg.time_usec, t_us, tuple(msg.s_ff), (msg.psi, msg.psi_dot, msg.psi_ddot))
+                if v is ACCEPTED:
+                    self.c.snap_accepted += 1
+                    if ob.mode != mode:
+                        self._announce_mode()
+                elif v is STALE:
+                    self.c.rx_stale += 1
+                elif v is TOO_OLD:
+                    self.c.rx_too_old += 1
+                else:                          # from a pose in our future (onboard.CommandGate)
+                    self.rx.rejects.absurd += 1
             elif typ == "FL_DISTURBANCE":
                 self.f_e = tuple(msg.f_e)
             elif typ == "TIMESYNC":
@@ -404,6 +390,7 @@ class VehicleNode:
                 aw.pop(0)
                 continue
             t0 = time.monotonic()
+            mode0 = self.onboard.mode
             limit = self.cfg.vehicle_process.watchdog_s
             while not aw[0][2]:
                 left = limit - (time.monotonic() - t0)
@@ -412,8 +399,9 @@ class VehicleNode:
                     self.ground_lost = True
                     aw.clear()
                     self.release.clear()
-                    self._set_mode(self.mod.FL_MODE_FAILSAFE,
-                                   f"ground silent for {limit:g} s (watchdog)")
+                    self.onboard.ground_lost(f"ground silent for {limit:g} s (watchdog)")
+                    if self.onboard.mode != mode0:
+                        self._announce_mode()
                     return
                 r, _, _ = select.select([self.sock], [], [], left)
                 if r:
@@ -435,8 +423,8 @@ class VehicleNode:
             v_ned = frames.enu_to_ned((v[0] + n[3], v[1] + n[4], v[2] + n[5]))
         q_ned = frames.q_enu_flu_to_ned_frd(q)
         w_frd = frames.flu_to_frd(w)
-        th = self.thrust
-        st = m.MAVLink_fl_vehicle_state_message(t_us, th.u, th.u_dot, th.u_des, self.mode)
+        th = self.onboard.thrust
+        st = m.MAVLink_fl_vehicle_state_message(t_us, th.u, th.u_dot, th.u_des, self.onboard.mode)
         od = m.MAVLink_odometry_message(
             t_us, m.MAV_FRAME_LOCAL_NED, m.MAV_FRAME_LOCAL_NED, p_ned[0], p_ned[1], p_ned[2],
             list(q_ned), v_ned[0], v_ned[1], v_ned[2], w_frd[0], w_frd[1], w_frd[2],
@@ -511,10 +499,8 @@ class VehicleNode:
         plant = self.plant
         tick = self.tick_us
         dt = self.dt
-        g = P.gravity
         hb_div = int(round(1e6 / tick))
         gcs_div = max(1, int(round(cfg.control.law_rate_hz / cfg.vehicle_process.gcs_rate_hz)))
-        hold_us = int(cfg.vehicle_process.command_hold_s * 1e6)
         lockstep = self.clock == "lockstep"
         noise = self.onboard_noise
         pack_truth = self.mav_truth
@@ -522,15 +508,9 @@ class VehicleNode:
         md_pack = md.pack
         log = self.tlog.write
         disturbance = self.disturbance
-        k3 = P.k3
-        descent = cfg.vehicle_process.failsafe_descent_rate
-        FLY, FAILSAFE = m.FL_MODE_FLY, m.FL_MODE_FAILSAFE
         cascaded = self.cascaded
-        att_law = self.att_law
-        k_theta = cfg.control.k_theta
-        k_omega = cfg.control.k_omega
-        am = P.alpha_max
-        thrust_gain = 1.0 + cfg.vehicle.thrust_error   # unmodelled: the rotors make this much of the command
+        onboard = self.onboard
+        control = onboard.control
         wall0 = time.perf_counter()
         self.wall_start = wall0
         sock = self.sock
@@ -590,51 +570,17 @@ class VehicleNode:
             R_est = perturb_rotation(R_true, nb[3], nb[4], nb[5])
             w = plant.omega_b
             omega_b = (w[0] + nb[0], w[1] + nb[1], w[2] + nb[2])
-            mode = self.mode
-            if mode == FLY and self.cmd_tick_us is not None and t_us - self.cmd_tick_us > hold_us:
-                self._set_mode(FAILSAFE, f"no command for {hold_us / 1e6:g} s")
-                mode = FAILSAFE
-            if mode == FAILSAFE:
-                if self.fs_entry is None:
-                    self.fs_entry = t_us
-                    self.fs_vz = 0.0
-                    self.fs_yaw = (math.atan2(R_est[3], R_est[0]), 0.0, 0.0)
-                # vertical acceleration sensed by the IMU, integrated since entry
-                f = plant.specific_force_b
-                a_z = R_est[6] * f[0] + R_est[7] * f[1] + R_est[8] * f[2] - g
-                self.fs_vz += a_z * dt
-                a_cmd = -2.0 * (self.fs_vz + descent)
-                a_cmd = 2.0 if a_cmd > 2.0 else (-2.0 if a_cmd < -2.0 else a_cmd)
-                s_ff = failsafe_s_ff(a_cmd, k3)
-                yaw_ref = self.fs_yaw
-            elif cascaded:
-                self.fs_entry = None
-                q_d, omega_d, u_d = self.att_target
-                q_est = perturb_quaternion(plant.q_wb, nb[3], nb[4], nb[5])
-                alpha_b = att_law(q_est, omega_b, q_d, omega_d, k_theta, k_omega)
-                alpha_b = (min(max(alpha_b[0], -am), am), min(max(alpha_b[1], -am), am),
-                           min(max(alpha_b[2], -am), am))
-                # collective thrust: the command projected on the current body z
-                # (Lee, Leok and McClamroch 2010; Mellinger and Kumar 2011)
-                qw, qx, qy, qz = q_d
-                zdx = 2.0 * (qx * qz + qw * qy)
-                zdy = 2.0 * (qy * qz - qw * qx)
-                zdz = 1.0 - 2.0 * (qx * qx + qy * qy)
-                proj = zdx * R_est[2] + zdy * R_est[5] + zdz * R_est[8]
-                u_cmd = min(max(u_d * proj, 0.0), P.u_max)
-                self.thrust = ThrustState(u_cmd, 0.0, u_cmd)
-            else:
-                self.fs_entry = None
-                s_ff = self.s_ff_w
-                yaw_ref = self.yaw_ref
-            if mode == FAILSAFE or not cascaded:
-                u_cmd, alpha_b, self.thrust = fl_step(self.thrust, omega_b, R_est, s_ff, yaw_ref, P, self.u_sat)
+            q_est = perturb_quaternion(plant.q_wb, nb[3], nb[4], nb[5]) if cascaded else None
+            mode = onboard.mode
+            u_cmd, alpha_b = control(t_us, R_est, omega_b, q_est, plant, self.u_sat)
+            if onboard.mode != mode:
+                self._announce_mode()
             # ---- 5. truth and plant
             p = plant.p_w
             v = plant.v_w
             log(t_us, md_pack(truth_msg(t_us, list(p), list(v), list(plant.q_wb), list(w), plant.u), pack_truth))
             f_ext = disturbance.force_w(t_us * 1e-6, p, v, R_true)
-            plant.step(dt, u_cmd * thrust_gain, alpha_b, f_ext)
+            plant.step(dt, u_cmd, alpha_b, f_ext)
             self.u_sat = plant.achieved_u if plant.saturated else None
         self.wall_end = time.perf_counter()
 
@@ -654,7 +600,7 @@ class VehicleNode:
             if self.peer is not None:
                 m = self.mod
                 hb = m.MAVLink_heartbeat_message(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_GENERIC,
-                                                 m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, self.mode,
+                                                 m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, self.onboard.mode,
                                                  m.MAV_STATE_POWEROFF, 3)
                 buf = md.pack(hb, self.mav)
                 self._log(self.t_us, buf)
