@@ -113,8 +113,9 @@ sensors:                      # white, seeded; small and realistic for a motion-
   velocity_cutoff_hz: 20.0    # Hz, first-order low-pass on the differenced velocity (differentiated only)
 
 vehicle_process:
-  watchdog_s: 3.0             # s of wall time without an awaited answer before lockstep declares the ground lost (failsafe)
-  hello_timeout_s: 30.0       # s of wall time the vehicle waits for a ground before giving up
+  watchdog_s: 3.0             # s of wall time without an awaited answer before lockstep declares the ground lost (failsafe), when the ground's process cannot be seen (another host); a ground seen gone is lost at once, one seen alive is waited for
+  peer_alive_backstop_s: 600.0  # s of wall time lockstep waits on a ground seen alive but silent (paused, starved of CPU) before declaring it lost: only a guard against a hang, generous so that a slow peer changes nothing
+  hello_timeout_s: 30.0       # s of wall time the vehicle waits for a ground's hello before giving up (started by quadfl fly, which watches the ground's process, it waits up to peer_alive_backstop_s)
   gcs_rate_hz: 20.0           # ATTITUDE and LOCAL_POSITION_NED rate to the ground-station endpoint (--gcs)
   failsafe_descent_rate: 0.5  # m/s, the descent speed the failsafe holds (PX4's MPC_LAND_SPEED default is 0.7 m/s)
   failsafe_speed_gain: 2.0    # 1/s, failsafe vertical loop: acceleration command per m/s of speed error (time constant 0.5 s; PX4's MPC_Z_VEL_P_ACC default is 4.0, halved here because the speed is integrated from the IMU alone and drifts)
@@ -138,6 +139,7 @@ l1:                           # L1 adaptive estimate of the acceleration disturb
   omega_c: 7.0               # rad/s, low-pass filter bandwidth: the best weave error of a sweep on r3_weave over seeds 1, 2 (mocap noise 1 mm, differentiated velocity, tau_u 10, Dryden turbulence): 3: 107.9 mm, 5: 88.9, 7: 83.7, 10: 85.8, 15: 100.4, 20: 119.0, 30: 159.3 (quadfl experiment r3-sweep --what l1)
 
 ground:
-  hello_timeout_s: 10.0       # s of wall time the ground waits for the vehicle's FL_HELLO before giving up
-  vehicle_gone_s: 3.0         # s of wall time without a packet, after flying, before the ground decides the vehicle is gone
+  hello_timeout_s: 10.0       # s of wall time the ground waits for the vehicle's FL_HELLO before giving up (a vehicle whose process is seen alive on this host is waited for up to peer_alive_backstop_s)
+  vehicle_gone_s: 3.0         # s of wall time without a packet, after flying, before the ground decides the vehicle is gone, when its process cannot be seen (another host, real hardware); a vehicle seen gone ends the run at once
+  peer_alive_backstop_s: 600.0  # s of wall time the ground waits on a vehicle seen alive but silent (paused, starved of CPU): only a guard against a hang
   disturbance_rate_hz: 20.0   # FL_DISTURBANCE rate (the law does not need it; 56 bytes at 100 Hz would be 5.6 kB/s of uplink)

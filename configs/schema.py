@@ -172,6 +172,7 @@ class Sensors:
 @dataclass(frozen=True)
 class VehicleProcess:
     watchdog_s: float = _f(rng=(0.05, 3600.0))
+    peer_alive_backstop_s: float = _f(rng=(0.1, 86400.0))
     hello_timeout_s: float = _f(rng=(0.1, 86400.0))
     gcs_rate_hz: float = _f(rng=(0.1, 500.0))
     failsafe_descent_rate: float = _f(rng=(0.0, 5.0))
@@ -184,6 +185,7 @@ class VehicleProcess:
 class Ground:
     hello_timeout_s: float = _f(rng=(0.1, 86400.0))
     vehicle_gone_s: float = _f(rng=(0.1, 3600.0))
+    peer_alive_backstop_s: float = _f(rng=(0.1, 86400.0))
     disturbance_rate_hz: float = _f(rng=(0.1, 500.0))
 
 

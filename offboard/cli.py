@@ -6,6 +6,7 @@ import sys
 
 from configs.schema import load_config
 from tools.cli import parse_set, run_main, write_stats
+from tools.procnet import udp_peer_alive
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,7 +33,7 @@ def main(argv=None) -> int:
         return main_replay(args.tlog, args.config)
     cfg = load_config(args.config, parse_set(args.set))
     from offboard.node import GroundNode, parse_udpout
-    node = GroundNode(cfg, parse_udpout(args.vehicle), args.out, timesync=args.timesync)
+    node = GroundNode(cfg, parse_udpout(args.vehicle), args.out, timesync=args.timesync, peer_alive=udp_peer_alive)
     try:
         return node.run()
     finally:

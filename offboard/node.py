@@ -3,6 +3,12 @@ hands each pose to :class:`~offboard.controller.GroundController`.
 
 Wall clock only at the edges: the handshake's retries and the vehicle-gone
 timeout. Everything sent in flight is stamped with the pose's time.
+
+A slow vehicle is not a gone one: while the vehicle's process is seen alive
+(``peer_alive``, the front end's check that its socket is still open) the
+ground waits for it, up to a generous wall-clock backstop; a vehicle seen gone
+ends the run at once; only where liveness cannot be seen (a vehicle on another
+host, real hardware) do ``hello_timeout_s`` and ``vehicle_gone_s`` decide.
 """
 from __future__ import annotations
 
@@ -21,6 +27,7 @@ from offboard.controller import GroundController
 from offboard.pose_source import OdometryPoseSource
 
 RCVBUF_BYTES = 4 << 20
+LIVENESS_PERIOD_S = 0.25     # s of wall time between checks that a silent vehicle's process is alive
 
 
 class GroundError(RuntimeError):
@@ -43,8 +50,9 @@ def parse_udpout(spec: str) -> tuple[str, int]:
 
 class GroundNode:
     def __init__(self, cfg: Config, vehicle: tuple[str, int], tlog_path: str,
-                 timesync: bool = False):
+                 timesync: bool = False, peer_alive=None):
         self.cfg = cfg
+        self.peer_alive = peer_alive        # addr -> True | False | None (cannot tell)
         # TIMESYNC (realtime): the vehicle clock's offset from ours, so that this log can be
         # stamped with measured times on the vehicle's clock (wall clock at the I/O edge only)
         self.timesync = timesync
@@ -183,20 +191,35 @@ class GroundNode:
                     out.append(msg)
 
     # ----------------------------------------------------------- handshake --
+    def _vehicle_alive(self) -> bool | None:
+        return None if self.peer_alive is None else self.peer_alive(self.vehicle_addr)
+
     def handshake(self) -> None:
+        """Say hello every 0.5 s until the vehicle answers: for ``hello_timeout_s``,
+        or up to the backstop while the vehicle's process is seen alive (a
+        vehicle started later, two terminals in either order, is waited for
+        the hello timeout)."""
         timeout = self.cfg.ground.hello_timeout_s
-        t_end = time.monotonic() + timeout
+        backstop = self.cfg.ground.peer_alive_backstop_s
+        t0 = time.monotonic()
         next_send = 0.0
+        next_check = t0 + timeout
         while True:
             now = time.monotonic()
-            if now >= t_end:
-                raise GroundError(f"no vehicle answered at udp {self.vehicle[0]}:{self.vehicle[1]} "
-                                  f"within {timeout:g} s: is vehicle-sil running on that port?")
+            if now >= next_check:
+                alive = self._vehicle_alive()
+                if not alive:
+                    raise GroundError(f"no vehicle answered at udp {self.vehicle[0]}:{self.vehicle[1]} "
+                                      f"within {timeout:g} s: is vehicle-sil running on that port?")
+                if now - t0 >= backstop:
+                    raise GroundError(f"the vehicle at udp {self.vehicle[0]}:{self.vehicle[1]} is alive but did "
+                                      f"not answer within {backstop:g} s (ground.peer_alive_backstop_s)")
+                next_check = min(now + LIVENESS_PERIOD_S, t0 + backstop)
             if now >= next_send:
                 for msg in (self._heartbeat(), self._hello()):
                     self._send(msg, 0)
                 next_send = now + 0.5
-            r, _, _ = select.select([self.sock], [], [], min(next_send, t_end) - now)
+            r, _, _ = select.select([self.sock], [], [], max(0.0, min(next_send, next_check) - now))
             if not r:
                 continue
             for msg in self._recv():
@@ -240,13 +263,23 @@ class GroundNode:
 
     def _loop(self) -> None:
         gone = self.cfg.ground.vehicle_gone_s
+        backstop = self.cfg.ground.peer_alive_backstop_s
+        wait = min(gone, LIVENESS_PERIOD_S) if self.peer_alive is not None else gone
+        if self.timesync:
+            wait = min(wait, 1.0)
         last_rx = time.monotonic()
         while not self.done:
             self._timesync_tick()
-            r, _, _ = select.select([self.sock], [], [], min(gone, 1.0) if self.timesync else gone)
+            r, _, _ = select.select([self.sock], [], [], wait)
             if not r:
-                if time.monotonic() - last_rx >= gone:
-                    print(f"offboard: no packet from the vehicle for {gone:g} s: it is gone", file=sys.stderr)
+                quiet = time.monotonic() - last_rx
+                alive = self._vehicle_alive()
+                if alive is False:
+                    print("offboard: the vehicle's process is gone", file=sys.stderr)
+                    return
+                if (alive is None and quiet >= gone) or quiet >= backstop:
+                    what = f"{gone:g} s" if alive is None else f"{backstop:g} s, alive but silent (the backstop)"
+                    print(f"offboard: no packet from the vehicle for {what}: it is gone", file=sys.stderr)
                     return
                 continue
             msgs = self._recv()

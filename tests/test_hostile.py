@@ -831,7 +831,8 @@ def _last_time(path: Path, typ: str | None = None) -> tuple[float, object]:
 def test_sigkill_vehicle_mid_flight(tmp_path):
     """kill -9 of the vehicle at t = 1 s (speed 1): its log reads to the end,
     nothing truncated, with truth records to within ~0.1 s of the kill; the
-    ground notices the silence and exits 0 by itself."""
+    ground sees the vehicle's process gone (its socket closed) at once, well
+    before its 1 s vehicle_gone_s, and exits 0 by itself."""
     with Flight(tmp_path, 600, speed=1, progress=True, gset=("ground.vehicle_gone_s=1.0",)) as f:
         f.wait_flying()
         f.v.expect(r"t = 1 / 600 s")
@@ -841,8 +842,8 @@ def test_sigkill_vehicle_mid_flight(tmp_path):
         rg = f.g.wait(10)
         gone_after = time.monotonic() - t_kill
     assert rg == 0, f.g.output()
-    assert any("it is gone" in line for line in f.g.lines)
-    assert 0.9 < gone_after < 5.0
+    assert any("the vehicle's process is gone" in line for line in f.g.lines)
+    assert gone_after < 5.0
     t_last, _ = _last_time(f.vtlog, "SIM_TRUTH")
     print(f"vehicle killed: last SIM_TRUTH t = {t_last:.3f} s; the ground left {gone_after:.2f} s after the kill")
     # the kill came after t = 1.0 s of simulated (= wall) time; the writer hands

@@ -163,15 +163,29 @@ def test_port_in_use(tmp_path):
 
 
 def test_vehicle_never_answers(tmp_path):
+    """A port with a live socket that swallows packets: the ground waits for it
+    as for a slow vehicle, up to its backstop, then says so in one line."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))                     # a port that swallows packets and never answers
     port = s.getsockname()[1]
     try:
         code, _, err = run_cli(["-m", "offboard.cli", "run", "--config", "hover", "--vehicle",
                                 f"udpout:127.0.0.1:{port}", "--out", str(tmp_path / "g.tlog"),
-                                "--set", "ground.hello_timeout_s=1.0"])
+                                "--set", "ground.hello_timeout_s=0.2", "--set", "ground.peer_alive_backstop_s=1.0"])
     finally:
         s.close()
+    assert_one_line_error(code, err, "alive but did not answer within 1 s", str(port))
+
+
+def test_no_vehicle_on_the_port(tmp_path):
+    """Nothing bound on the port: after the hello timeout the ground gives up."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()                                    # a port nobody holds
+    code, _, err = run_cli(["-m", "offboard.cli", "run", "--config", "hover", "--vehicle",
+                            f"udpout:127.0.0.1:{port}", "--out", str(tmp_path / "g.tlog"),
+                            "--set", "ground.hello_timeout_s=1.0"])
     assert_one_line_error(code, err, "no vehicle answered", str(port))
 
 

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import json
 import os
+import queue
 import select
+import signal
 import subprocess
 import sys
 import threading
@@ -17,11 +19,33 @@ from configs.schema import config_hash, dump_yaml, load_config
 from tools.provenance import commit, versions
 from tools.report import plot_flight, summarize
 
-READY_TIMEOUT_S = 30.0
-
 
 class FlyError(RuntimeError):
     pass
+
+
+def _supervise(veh: subprocess.Popen, gnd: subprocess.Popen, backstop_s: float) -> tuple[int, int]:
+    """Wait for both processes of a flight; their exit codes.
+
+    Liveness, not wall-clock timeouts, decides (the vehicle was started
+    ``--supervised``): a slow or starved pair is waited for. A ground that dies
+    with an error ends the vehicle (SIGINT: it closes its logs), which would
+    otherwise wait for a hello that cannot come. Once the vehicle has ended,
+    the ground sees its socket close and ends too; ``backstop_s`` of wall time
+    after that, it is killed (a guard against a hang, not a timeout)."""
+    done: queue.Queue = queue.Queue()
+    for name, p in (("vehicle", veh), ("ground", gnd)):
+        threading.Thread(target=lambda n=name, q=p: (q.wait(), done.put(n)), daemon=True).start()
+    first = done.get()
+    if first == "ground" and gnd.returncode != 0 and veh.poll() is None:
+        veh.send_signal(signal.SIGINT)
+    rv = veh.wait()
+    try:
+        rg = gnd.wait(timeout=backstop_s)
+    except subprocess.TimeoutExpired:
+        gnd.kill()
+        rg = gnd.wait()
+    return rv, rg
 
 
 def _forward(stream, prefix_filter, sink, lines: list) -> None:
@@ -52,20 +76,20 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
         vcmd += ["--speed", str(speed)]
     if gcs is not None:
         vcmd += ["--gcs", gcs]
+    vcmd.append("--supervised")                 # we watch the ground's process: see below
     show = (lambda line: False) if quiet else (lambda line: True)
+    backstop = cfg.vehicle_process.peer_alive_backstop_s
     wall0 = time.perf_counter()
     veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     v_err: list[str] = []
     te = threading.Thread(target=_forward, args=(veh.stderr, show, sys.stderr, v_err), daemon=True)
     te.start()
-    # the vehicle prints the port it bound (it asked the OS for a free one)
+    # the vehicle prints the port it bound (it asked the OS for a free one); a slow start
+    # is waited for as long as the process lives (up to the backstop), a dead one is not
     port = None
-    t_end = time.monotonic() + READY_TIMEOUT_S
-    while port is None:
-        left = t_end - time.monotonic()
-        if left <= 0 or veh.poll() is not None:
-            break
-        r, _, _ = select.select([veh.stdout], [], [], left)
+    t_end = time.monotonic() + backstop
+    while port is None and veh.poll() is None and time.monotonic() < t_end:
+        r, _, _ = select.select([veh.stdout], [], [], 0.5)
         if r:
             line = veh.stdout.readline()
             if not line:
@@ -87,17 +111,12 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     tg = threading.Thread(target=_forward, args=(gnd.stderr, show, sys.stderr, g_err), daemon=True)
     tg.start()
     try:
-        rv = veh.wait()
-        rg = gnd.wait(timeout=30)
+        rv, rg = _supervise(veh, gnd, backstop)
     except KeyboardInterrupt:
         # the children got the same SIGINT and close their logs themselves
         veh.wait()
         gnd.wait()
         raise
-    except subprocess.TimeoutExpired:
-        gnd.kill()
-        gnd.wait()
-        rg = -9
     for t in (te, tv, tg):
         t.join(timeout=5)
     wall = time.perf_counter() - wall0

@@ -1,7 +1,9 @@
-"""The kernel's view of a process's UDP socket, and forged loopback datagrams:
-what the hostile-input tests (tests/test_hostile.py) and the reject benchmark
-(tools/bench_reject.py) both need. Linux only (``/proc``); forging needs a raw
-IP socket (root or CAP_NET_RAW)."""
+"""The kernel's view of UDP sockets: whether a peer on this host is alive
+(its socket still open), which the two processes use to tell a dead peer from
+a slow one in lockstep; a process's UDP socket and forged loopback datagrams,
+which the hostile-input tests (tests/test_hostile.py) and the reject benchmark
+(tools/bench_reject.py) need. Linux only (``/proc``); forging needs a raw IP
+socket (root or CAP_NET_RAW)."""
 from __future__ import annotations
 
 import os
@@ -33,6 +35,26 @@ def udp_table() -> dict[int, tuple[int, int, int]]:
             c = line.split()
             rows[int(c[9])] = (int(c[1].split(":")[1], 16), int(c[4].split(":")[1], 16), int(c[12]))
     return rows
+
+
+def udp_peer_alive(addr: tuple[str, int]) -> bool | None:
+    """Whether a UDP peer at ``addr`` on this host is alive: some socket is
+    still bound to its port (a process that exits, or is killed, closes its
+    sockets at once; a paused or starved one keeps them). ``None`` when this
+    cannot be seen: a peer on another host, or no ``/proc``."""
+    host, port = addr
+    if not host.startswith("127.") and host != "localhost":
+        return None
+    try:
+        with open("/proc/net/udp") as f:
+            next(f)
+            for line in f:
+                local = line.split(None, 2)[1]
+                if int(local.rsplit(":", 1)[1], 16) == port:
+                    return True
+    except (OSError, ValueError, IndexError, StopIteration):
+        return None
+    return False
 
 
 def udp_socket_of(pid: int) -> tuple[int, int]:

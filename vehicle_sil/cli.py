@@ -6,6 +6,7 @@ import sys
 
 from configs.schema import ConfigError, load_config, merge_overrides
 from tools.cli import add_link_options, bind_udp, link_overrides, parse_set, run_main, write_stats
+from tools.procnet import udp_peer_alive
 
 
 def _gcs(spec: str | None):
@@ -33,6 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     r.add_argument("--stats", help="write run statistics (JSON) here")
     r.add_argument("--progress", action="store_true", help="print the simulated time every second")
+    r.add_argument("--supervised", action="store_true",
+                   help="started by a front end that watches the ground's process (quadfl fly): wait for the "
+                        "ground's hello up to vehicle_process.peer_alive_backstop_s, not hello_timeout_s")
     add_link_options(r)
     rp = sub.add_parser("replay", help="feed a recorded uplink into a fresh vehicle; compare its SIM_TRUTH")
     rp.add_argument("tlog", help="RUN_DIR/vehicle.tlog")
@@ -60,7 +64,7 @@ def main(argv=None) -> int:
     sock = bind_udp(args.host, args.port, RCVBUF_BYTES, "vehicle-sil")
     host, port = sock.getsockname()
     node = VehicleNode(cfg, sock, args.out, clock=args.clock, speed=args.speed, gcs=gcs,
-                       progress=args.progress)
+                       progress=args.progress, peer_alive=udp_peer_alive, supervised=args.supervised)
     print(f"vehicle-sil: listening on udp {host}:{port}", flush=True)
     try:
         return node.run()

@@ -8,14 +8,24 @@ law period):
 2. deliver uplink packets whose link arrival time is ``<= t`` to the law;
 3. at pose ticks, sample the pose and hand ``FL_VEHICLE_STATE`` and
    ``ODOMETRY`` to the downlink; send downlink packets that are due;
-4. the law (or the failsafe) computes the command from the sensed state;
+4. the onboard stack (:mod:`vehicle_sil.onboard`: modes, command validity,
+   failsafe, law) computes the command from the sensed state;
 5. the plant integrates one period; ``SIM_TRUTH`` of time ``t`` is logged.
+
+This module holds no control law: it is the transport, the clock, the
+schedule and the logs around the pure onboard stack, the plant, the link
+model and the sensors.
 
 In lockstep a pose sampled at ``t`` reaches the ground at ``t + L_down``; its
 answer arrives at ``t + L_down + L_up`` at the earliest, and the vehicle does
 not run that tick without it (as PX4's lockstep SITL waits for its controller).
 Ground messages without a pose time (heartbeats) travel with the answer that
 follows them, so their timing is deterministic too.
+
+Lockstep tells a dead ground from a slow one: it waits as long as the ground's
+process is alive (``peer_alive``, the front end's check that its socket is
+still open), up to a generous wall-clock backstop; only where liveness cannot
+be seen (another host) does the wall-clock ``watchdog_s`` decide.
 """
 from __future__ import annotations
 
@@ -44,6 +54,7 @@ from vehicle_sil.sensors import DifferencedVelocity, NoiseBlock, perturb_quatern
 from vehicle_sil.wind import make_disturbance
 
 RCVBUF_BYTES = 4 << 20
+LIVENESS_PERIOD_S = 0.25     # s of wall time between checks that a silent ground's process is alive
 
 
 class VehicleError(RuntimeError):
@@ -69,12 +80,16 @@ class Counters:
 class VehicleNode:
     def __init__(self, cfg: Config, sock: socket.socket, tlog_path: str, clock: str = "lockstep",
                  speed: float | None = None, gcs: tuple[str, int] | None = None,
-                 progress: bool = False):
+                 progress: bool = False, peer_alive=None, supervised: bool = False):
         self.cfg = cfg
         self.sock = sock
         self.clock = clock
         self.speed = speed
         self.progress = progress
+        # peer_alive(addr) -> True | False | None (cannot tell): the front end's liveness check
+        # (tools.procnet.udp_peer_alive), so lockstep tells a dead ground from a slow one
+        self.peer_alive = peer_alive
+        self.supervised = supervised
         self.mod = md.dialect()
         self.mav = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
         self.mav_truth = md.new_mavlink(md.VEHICLE_SYSID, md.TRUTH_COMPID)
@@ -224,10 +239,17 @@ class VehicleNode:
             self._on_message(msg, addr, t_now_us)
 
     def _ground_silent(self) -> bool:
-        """The ground we shook hands with is lost: the lockstep watchdog fired, or
-        nothing came from it for the watchdog time (wall clock, I/O edge)."""
-        return (self.ground_lost or
-                time.monotonic() - self.last_ground_wall > self.cfg.vehicle_process.watchdog_s)
+        """The ground we shook hands with is lost: the lockstep watchdog fired,
+        its process is seen gone, or nothing came from it for the watchdog time
+        (the backstop if it is seen alive; wall clock, I/O edge)."""
+        if self.ground_lost:
+            return True
+        alive = self._ground_alive()
+        if alive is False:
+            return True
+        vp = self.cfg.vehicle_process
+        quiet = time.monotonic() - self.last_ground_wall
+        return quiet > (vp.peer_alive_backstop_s if alive else vp.watchdog_s)
 
     def _maybe_reconnect(self, data: bytes, addr) -> None:
         """A restarted ground (a new address) may take over once the old one is
@@ -364,15 +386,19 @@ class VehicleNode:
 
     # ---------------------------------------------------------------- run --
     def handshake(self) -> None:
-        """Wait (wall clock) for the ground's FL_HELLO; answer it; the clock starts."""
+        """Wait (wall clock) for the ground's FL_HELLO; answer it; the clock starts.
+        Supervised (``quadfl fly``, which watches the ground's process and ends
+        this one if the ground dies), the wait is bounded by the backstop only."""
         self.shared = shared_hash(self.cfg)
         self.hello_ok = False
-        deadline = time.monotonic() + self.cfg.vehicle_process.hello_timeout_s
+        vp = self.cfg.vehicle_process
+        limit = vp.peer_alive_backstop_s if self.supervised else vp.hello_timeout_s
+        deadline = time.monotonic() + limit
         while not self.hello_ok:
             left = deadline - time.monotonic()
             if left <= 0:
                 raise VehicleError(
-                    f"no ground process said hello within {self.cfg.vehicle_process.hello_timeout_s:g} s "
+                    f"no ground process said hello within {limit:g} s "
                     f"on udp {self.sock.getsockname()[0]}:{self.sock.getsockname()[1]}")
             r, _, _ = select.select([self.sock], [], [], min(left, 0.5))
             if r:
@@ -382,30 +408,60 @@ class VehicleNode:
         self.held = []
         self.up_line = DelayLine()
 
+    def _ground_alive(self) -> bool | None:
+        """Whether the ground's process is alive (its socket open), None if
+        this cannot be seen (another host, or no liveness check given)."""
+        return None if self.peer_alive is None or self.peer is None else self.peer_alive(self.peer)
+
     def _wait_answers(self, t_us: int) -> None:
-        """Lockstep: block until every answer due by ``t_us`` has arrived."""
+        """Lockstep: block until every answer due by ``t_us`` has arrived.
+
+        Time waits: a slow or paused ground changes nothing. The ground is
+        declared lost (the watchdog: failsafe, and lockstep stops waiting) when
+        its process is seen gone, checked every :data:`LIVENESS_PERIOD_S` of
+        waiting; when its liveness cannot be seen, after ``watchdog_s`` of
+        waiting; when it is seen alive but silent, after the backstop
+        ``peer_alive_backstop_s``."""
         aw = self.awaiting
+        vp = self.cfg.vehicle_process
         while aw and aw[0][1] <= t_us:
             if aw[0][2]:
                 aw.pop(0)
                 continue
             t0 = time.monotonic()
-            mode0 = self.onboard.mode
-            limit = self.cfg.vehicle_process.watchdog_s
+            next_check = t0 + min(LIVENESS_PERIOD_S, vp.watchdog_s)
             while not aw[0][2]:
-                left = limit - (time.monotonic() - t0)
-                if left <= 0:
-                    self.c.watchdog_trips += 1
-                    self.ground_lost = True
-                    aw.clear()
-                    self.release.clear()
-                    self.onboard.ground_lost(f"ground silent for {limit:g} s (watchdog)")
-                    if self.onboard.mode != mode0:
-                        self._announce_mode()
-                    return
-                r, _, _ = select.select([self.sock], [], [], left)
+                now = time.monotonic()
+                if now >= next_check:
+                    waited = now - t0
+                    alive = self._ground_alive()
+                    why = None
+                    if alive is False:
+                        why = "ground process gone (watchdog)"
+                    elif alive is None and waited >= vp.watchdog_s:
+                        why = f"ground silent for {vp.watchdog_s:g} s (watchdog)"
+                    elif waited >= vp.peer_alive_backstop_s:
+                        why = f"ground alive but silent for {vp.peer_alive_backstop_s:g} s (watchdog backstop)"
+                    if why is not None:
+                        self._lose_ground(why)
+                        return
+                    next_check = now + LIVENESS_PERIOD_S
+                    if waited < vp.watchdog_s:
+                        next_check = min(next_check, t0 + vp.watchdog_s)
+                r, _, _ = select.select([self.sock], [], [], max(0.0, next_check - now))
                 if r:
                     self._drain(t_us)
+
+    def _lose_ground(self, why: str) -> None:
+        """The lockstep watchdog: the ground is lost; failsafe, and stop waiting."""
+        self.c.watchdog_trips += 1
+        self.ground_lost = True
+        self.awaiting.clear()
+        self.release.clear()
+        mode0 = self.onboard.mode
+        self.onboard.ground_lost(why)
+        if self.onboard.mode != mode0:
+            self._announce_mode()
 
     def _sample_pose(self, t_us: int) -> None:
         m = self.mod

@@ -1,0 +1,169 @@
+"""Lockstep tells a dead peer from a slow one.
+
+Time waits: a process starved of CPU or paused changes nothing about a
+lockstep flight; only a dead one ends or degrades it. The wall-clock limits
+are set tiny here (50 ms watchdog, 100 ms hello and vehicle-gone timeouts), so
+any of them firing on a merely slow peer would show as a failsafe, a refused
+start or a truncated flight, and as SIM_TRUTH that differs from the flight
+flown alone."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from mavlink_dialect.tlog import read_tlog
+from tools.flight import fly
+from tools.procnet import udp_peer_alive
+
+TINY = {"duration": 3.0,
+        "vehicle_process": {"watchdog_s": 0.05, "hello_timeout_s": 0.1},
+        "ground": {"vehicle_gone_s": 0.1, "hello_timeout_s": 0.1}}
+
+
+def _truth(run: Path) -> list[bytes]:
+    return [bytes(m.get_msgbuf()) for _, m in read_tlog(run / "vehicle.tlog") if m.get_type() == "SIM_TRUTH"]
+
+
+def _pid_of(module: str, out: Path, stop: threading.Event) -> int | None:
+    """The pid of the flight's process running ``module`` with ``out`` in its command line."""
+    key = str(out).encode()
+    while not stop.is_set():
+        for d in os.listdir("/proc"):
+            if not d.isdigit():
+                continue
+            try:
+                with open(f"/proc/{d}/cmdline", "rb") as f:
+                    cmd = f.read()
+            except OSError:
+                continue
+            if module.encode() in cmd and key in cmd:
+                return int(d)
+        stop.wait(0.01)
+    return None
+
+
+def _pause_mid_flight(module: str, out: Path, pause_s: float, done: threading.Event, paused: list) -> None:
+    """SIGSTOP the flight's ``module`` process once its ground log shows poses, for ``pause_s``."""
+    pid = _pid_of(module, out, done)
+    log = out / "offboard.tlog"
+    while pid is not None and not done.is_set():
+        if log.exists() and log.stat().st_size > 20_000:     # poses are flowing: it is in the air
+            os.kill(pid, signal.SIGSTOP)
+            for _ in range(1000):                                 # until the kernel shows it stopped
+                with open(f"/proc/{pid}/stat") as f:
+                    state = f.read().rsplit(")", 1)[1].split()[0]
+                if state == "T":
+                    break
+                done.wait(0.001)
+            paused.append(state)
+            time.sleep(pause_s)                                   # the fault injected: a pause this long
+            os.kill(pid, signal.SIGCONT)
+            return
+        done.wait(0.005)
+
+
+def test_four_lockstep_flights_at_once_fly_as_they_fly_alone(tmp_path):
+    """Four lockstep flights started at once on two cores, with two CPU
+    burners beside them; in one the ground is paused 1 s mid-flight, in
+    another the vehicle. Each gives byte for byte the SIM_TRUTH it gives alone,
+    and no watchdog fired."""
+    flights = [("r1_step", 1, None), ("r1_step", 2, "offboard.cli"), ("hover", 3, "vehicle_sil.cli"),
+               ("r1_step", 4, None)]
+    alone = {}
+    for sc, seed, _ in flights:
+        out = tmp_path / f"alone-{sc}-{seed}"
+        fly(sc, out, overrides={**TINY, "seed": seed}, quiet=True, plot=False)
+        alone[(sc, seed)] = _truth(out)
+    burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    results: dict = {}
+    errors: list = []
+    done = threading.Event()
+    paused: list = []
+    try:
+        def one(sc, seed, out):
+            try:
+                # a speed cap keeps the paused flights in the air long enough to pause them
+                results[(sc, seed)] = fly(sc, out, overrides={**TINY, "seed": seed}, quiet=True, plot=False,
+                                          speed=3.0 if seed in (2, 3) else None)
+            except Exception as e:          # noqa: BLE001 - reported below, with the flight's name
+                errors.append(f"{sc} seed {seed}: {e}")
+        threads = []
+        for sc, seed, pause in flights:
+            out = tmp_path / f"together-{sc}-{seed}"
+            threads.append(threading.Thread(target=one, args=(sc, seed, out)))
+            if pause is not None:
+                threads.append(threading.Thread(target=_pause_mid_flight,
+                                                args=(pause, out, 1.0, done, paused), daemon=True))
+        for t in threads:
+            t.start()
+        for t in threads:
+            if t.daemon:
+                continue
+            t.join(timeout=300)
+    finally:
+        done.set()
+        for b in burners:
+            b.kill()
+            b.wait()
+    assert not errors, errors
+    assert paused == ["T", "T"], paused                 # both pauses happened, mid-flight
+    for sc, seed, _ in flights:
+        s = results[(sc, seed)]
+        assert s["run"]["vehicle"]["counters"]["watchdog_trips"] == 0
+        assert s["run"]["vehicle"]["counters"]["mode_changes"] == 1          # HOLD -> FLY, nothing else
+        together = _truth(tmp_path / f"together-{sc}-{seed}")
+        assert len(together) == 1500
+        assert together == alone[(sc, seed)], f"{sc} seed {seed} flew differently when starved"
+
+
+def test_udp_peer_alive_sees_a_socket_close():
+    import socket
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    addr = s.getsockname()
+    assert udp_peer_alive(addr) is True
+    s.close()
+    assert udp_peer_alive(addr) is False
+    assert udp_peer_alive(("192.0.2.1", addr[1])) is None      # another host: cannot be seen
+
+
+def test_a_killed_ground_is_lost_at_once_not_after_the_watchdog(tmp_path):
+    """Lockstep with a 600 s watchdog: the ground SIGKILLed mid-flight is seen
+    gone (its socket closed) within the liveness period, and the vehicle
+    finishes in failsafe."""
+    import json
+    py = sys.executable
+    v = subprocess.Popen([py, "-m", "vehicle_sil.cli", "run", "--config", "hover", "--port", "0",
+                          "--out", str(tmp_path / "v.tlog"), "--duration", "20", "--speed", "2",
+                          "--set", "vehicle_process.watchdog_s=600", "--stats", str(tmp_path / "v.json")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    port = int(v.stdout.readline().rsplit(":", 1)[1])
+    g = subprocess.Popen([py, "-m", "offboard.cli", "run", "--config", "hover", "--vehicle",
+                          f"udpout:127.0.0.1:{port}", "--out", str(tmp_path / "g.tlog")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in v.stderr:
+            if "mode FLY" in line:
+                g.kill()
+                g.wait(timeout=10)
+                t_kill = time.monotonic()
+            if "mode FAILSAFE" in line:
+                t_lost = time.monotonic()
+                assert "ground process gone" in line
+                break
+        v.communicate(timeout=60)
+    finally:
+        v.kill()
+        g.kill()
+    assert v.returncode == 0
+    assert t_lost - t_kill < 5.0                  # the liveness period (0.25 s), not the 600 s watchdog
+    stats = json.loads((tmp_path / "v.json").read_text())
+    assert stats["counters"]["watchdog_trips"] == 1
+    assert stats["sim_s"] == pytest.approx(20.0)
