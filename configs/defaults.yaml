@@ -93,16 +93,39 @@ vehicle:
   thrust_error: 0.0           # fraction: the rotors make (1 + this) times the thrust the law commands (unmodelled; R3 uses a few percent)
 
 wind:                         # external disturbances on the vehicle (vehicle_sil/wind.py; sources there)
-  model: none                 # none | fans: two industrial fans blowing +x across the flight volume, with turbulence
-  centre: [0.0, 0.0, 1.5]     # m, world: the flight volume's centre the fans blow across
-  fan_speed: 9.0              # m/s at the fan exits (0.5-0.75 m floor fans: 6-10 m/s); ~7 m/s at the centre
+  model: none                 # none | fans: the jets of wind.fans blowing across the flight volume, with turbulence
+  centre: [0.0, 0.0, 1.5]     # m, world ENU: the flight volume's centre; every fan's position is relative to it
+  # The paper's lab (it gives no fan figures): two 0.6 m fans side by side, 2.75 m on the -x
+  # side of the centre (1.35 m clear of the weave), at flight height, 0.8 m apart in y, both
+  # blowing +x: 7.0 m/s at the centre, 7.4 m/s at the weave's upwind and 5.5 m/s at its downwind
+  # end, 3.0-7.5 m/s over the whole weave box. A scenario's list replaces this one whole.
+  fans:                       # list of fans; each needs every key below (vehicle_sil/wind.py, FanJet)
+    - position: [-2.75, -0.4, 0.0]  # m, world ENU, relative to wind.centre: the outlet's centre
+      axis: [1.0, 0.0, 0.0]   # blowing direction, world ENU (normalised; zero is an error)
+      exit_speed: 9.0         # m/s on the axis at the outlet (industrial 0.5-0.75 m floor fans: 6-10 m/s)
+      core_radius: 0.3        # m at the outlet: a 0.6 m (24 in) fan; gaussian: the 1/e radius, cone: the flat core's
+      spread_deg: 10.0        # deg, the radius grows as core_radius + s tan(spread_deg): free round jets 6.4 deg for the 1/e radius (half-velocity spread 0.094, Pope, Turbulent Flows, 2000, ch. 5); swirling fan jets faster (the authors' cone model: 15)
+      axial_decay: 4.0        # m, e-folding length of the on-axis speed, exp(-s / axial_decay): ~7 m/s at the centre, the speed halves ~2.8 m from the fan, as a fan's throw does
+      lateral_decay: null     # m, cone only: e-folding length of the speed outside the core (the authors' 1 / decay_lat = 0.25 m); null for gaussian
+      profile: gaussian       # gaussian: exp(-(r / R)^2), smooth on the axis | cone: flat inside R, exp(-(r - R) / lateral_decay) outside (the authors' public fan model)
+    - position: [-2.75, 0.4, 0.0]   # m: the second fan, beside the first (0.2 m gap)
+      axis: [1.0, 0.0, 0.0]   # as the first fan
+      exit_speed: 9.0         # m/s, as the first fan
+      core_radius: 0.3        # m, as the first fan
+      spread_deg: 10.0        # deg, as the first fan
+      axial_decay: 4.0        # m, as the first fan
+      lateral_decay: null     # m, as the first fan
+      profile: gaussian       # as the first fan
   turbulence: 0.15            # turbulence sigma of each component (along and across the flow) as a fraction of the local mean wind (fan jets: 10-25 %)
-  correlation_time: 0.2       # s, turbulence correlation time (eddies of the jet width convected at the wind speed)
+  turbulence_floor: 0.1       # m/s, least turbulence sigma per component: room-air drafts outside the jets
+  correlation_time: 0.2       # s, turbulence correlation time (eddies of the ~1 m jet width convected at ~7 m/s: 0.15-0.2 s)
   turbulence_spectrum: dryden # dryden: MIL-HDBK-1797 forms, first-order along the mean flow, second-order across it | first_order: first-order on every world axis
-  drag_plane: 0.2             # N s/m, linear rotor drag in the rotor plane (small quadrotors, ~0.3 1/s per unit mass)
-  drag_axial: 0.1             # N s/m, linear drag along the thrust axis
-  plate_area: 0.05            # m^2, the cardboard plate facing body x (20 x 25 cm); 0: no plate
-  plate_cd: 1.28              # flat plate normal to the flow (Hoerner)
+  drag_plane: 0.2             # N s/m, linear rotor drag in the rotor plane (small quadrotors, ~0.3 1/s per unit mass; Faessler et al., RA-L 2018: 0.3-0.6 1/s)
+  drag_axial: 0.1             # N s/m, linear drag along the thrust axis (no blade-flapping H-force; body drag)
+  plate_normal: [1.0, 0.0, 0.0]  # the cardboard plate's normal, body FLU (normalised): facing body forward, yawing turns it in the wind
+  plate_area: 0.05            # m^2, the cardboard plate (20 x 25 cm); 0: no plate
+  plate_cd: 1.28              # flat plate normal to the flow (Hoerner, Fluid-Dynamic Drag, 1965)
+  air_density: 1.225          # kg/m^3, ISA sea-level air
 
 sensors:                      # white, seeded; small and realistic for a motion-capture lab
   gyro_noise: 0.003           # rad/s, 1-sigma per 500 Hz sample (MEMS gyro ~0.004 deg/s/rtHz x sqrt(250 Hz) ~ 0.0011 rad/s; taken 3x for vibration)

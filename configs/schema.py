@@ -38,7 +38,9 @@ STRATEGIES = {
     "pd+issgpr": {"controller": "so3", "compensation": "issgpr", "disturbance_dynamics": False},
 }
 # Each field carries its validation in metadata: ``rng`` = (lo, hi) inclusive,
-# ``choices`` = allowed strings, ``n`` = vector length, ``nullable`` = may be null.
+# ``choices`` = allowed strings, ``n`` = vector length, ``nonzero`` = a vector
+# that must not be zero, ``nullable`` = may be null, ``items`` = a list of
+# mappings, each validated as that dataclass (keys ``where[i].name``).
 
 def _f(**meta: Any) -> Any:
     return dataclasses.field(metadata=meta)
@@ -126,17 +128,34 @@ class Vehicle:
 
 
 @dataclass(frozen=True)
+class Fan:
+    """One entry of ``wind.fans``: a fan's jet (vehicle_sil/wind.py, FanJet)."""
+
+    position: tuple[float, ...] = _f(n=3, rng=(-1e4, 1e4))
+    axis: tuple[float, ...] = _f(n=3, rng=(-1e4, 1e4), nonzero=True)
+    exit_speed: float = _f(rng=(0.0, 100.0))
+    core_radius: float = _f(rng=(1e-3, 100.0))
+    spread_deg: float = _f(rng=(0.0, 80.0))
+    axial_decay: float = _f(rng=(1e-3, 1e6))
+    lateral_decay: float | None = _f(rng=(1e-3, 1e6), nullable=True)
+    profile: str = _f(choices=("gaussian", "cone"))
+
+
+@dataclass(frozen=True)
 class Wind:
     model: str = _f(choices=("none", "fans"))
     centre: tuple[float, ...] = _f(n=3, rng=(-1e4, 1e4))
-    fan_speed: float = _f(rng=(0.0, 50.0))
+    fans: tuple = _f(items=Fan)
     turbulence: float = _f(rng=(0.0, 1.0))
+    turbulence_floor: float = _f(rng=(0.0, 10.0))
     correlation_time: float = _f(rng=(0.001, 100.0))
     turbulence_spectrum: str = _f(choices=("dryden", "first_order"))
     drag_plane: float = _f(rng=(0.0, 100.0))
     drag_axial: float = _f(rng=(0.0, 100.0))
+    plate_normal: tuple[float, ...] = _f(n=3, rng=(-1e4, 1e4), nonzero=True)
     plate_area: float = _f(rng=(0.0, 10.0))
     plate_cd: float = _f(rng=(0.0, 5.0))
+    air_density: float = _f(rng=(0.0, 10.0))
 
 
 @dataclass(frozen=True)
@@ -273,6 +292,10 @@ def merge_overrides(a: Mapping, b: Mapping) -> dict:
 
 
 def _convert(cls: type, data: Mapping, where: str) -> Any:
+    names = {f.name for f in fields(cls)}
+    for k in data:
+        if k not in names:                         # sections were merged over the defaults; list items were not
+            raise ConfigError(f"unknown config key '{where}{k}'")
     kwargs = {}
     for f in fields(cls):
         key = f"{where}{f.name}"
@@ -312,6 +335,12 @@ def _value(f: dataclasses.Field, v: Any, key: str) -> Any:
         if meta.get("nullable"):
             return None
         raise ConfigError(f"config key '{key}' must not be null")
+    items = meta.get("items")
+    if items is not None:
+        if not isinstance(v, (list, tuple)) or not all(isinstance(x, Mapping) for x in v):
+            keys = ", ".join(f.name for f in fields(items))
+            raise ConfigError(f"config key '{key}' must be a list of mappings with keys {keys}, got {v!r}")
+        return tuple(_convert(items, x, f"{key}[{i}].") for i, x in enumerate(v))
     if meta.get("pairs"):
         if not isinstance(v, (list, tuple)) or not all(isinstance(x, (list, tuple)) and len(x) == 2 for x in v):
             raise ConfigError(f"config key '{key}' must be a list of [start_s, duration_s] pairs, got {v!r}")
@@ -338,6 +367,8 @@ def _value(f: dataclasses.Field, v: Any, key: str) -> Any:
         out = tuple(_number(x, key) for x in v)
         for x in out:
             _check_range(x, key, meta.get("rng"))
+        if meta.get("nonzero") and not math.sqrt(sum(x * x for x in out)) > 1e-9:
+            raise ConfigError(f"config key '{key}' must be a nonzero direction (it is normalised), got {v!r}")
         return out
     num = _number(v, key, integer=(typ == "int"))
     _check_range(num, key, meta.get("rng"))
@@ -362,6 +393,13 @@ def _cross_checks(cfg: Config) -> None:
     dt_us = 1e6 / c.law_rate_hz
     if abs(dt_us - round(dt_us)) > 1e-9 or round(dt_us) % 4:
         raise ConfigError(f"config key 'control.law_rate_hz' = {c.law_rate_hz} must give a tick of a whole multiple of 4 us")
+    for i, f in enumerate(cfg.wind.fans):
+        key = f"wind.fans[{i}].lateral_decay"
+        if f.profile == "cone" and f.lateral_decay is None:
+            raise ConfigError(f"config key '{key}' must be a length (m) for profile cone, got null")
+        if f.profile != "cone" and f.lateral_decay is not None:
+            raise ConfigError(f"config key '{key}' = {f.lateral_decay!r} applies to profile cone only "
+                              f"(null for {f.profile})")
     v = cfg.vehicle
     t_max = 4 * v.thrust_coefficient * v.rotor_speed_max ** 2
     if cfg.plant == "rotors" and t_max <= v.mass * c.gravity:

@@ -7,32 +7,55 @@ once per law period (2 ms) and held over it. ``p_w``, ``v_w`` are the vehicle's
 position (m) and velocity (m/s), 3 floats each; ``R_wb`` is the row-major
 9-tuple rotating body FLU vectors into the world (body z is the thrust axis).
 
-:class:`NoWind` is the zero disturbance; ``make_disturbance(cfg)`` returns it
-unless a :class:`WindParams` is given (the configuration has no wind section
-yet). :class:`WindDisturbance` is the paper's lab (section "Learned
-Acceleration Error Model": two industrial fans blowing across the flight
-volume, a cardboard plate on the vehicle to amplify the wind):
+:class:`NoWind` is the zero disturbance. ``make_disturbance(cfg)`` builds the
+run's disturbance from the configuration's ``wind`` section
+(``configs/defaults.yaml`` holds every default, with units and sources):
+:class:`NoWind` for ``wind.model: none``, else a :class:`WindDisturbance` of
+the ``wind.fans`` list. The shipped default is the paper's lab (section
+"Learned Acceleration Error Model": two industrial fans blowing across the
+flight volume, a cardboard plate on the vehicle to amplify the wind):
 
 1. Mean wind, a :class:`FanField`: a sum of :class:`FanJet` cones. A fan at
-   ``c`` blowing along the unit axis ``n`` with exit speed ``V0`` and exit radius
-   ``r0`` gives, at a point ``p`` with axial distance ``s = (p - c) . n`` and
-   radial distance ``r = |(p - c) - s n|``::
+   ``c`` blowing along the unit axis ``n`` with exit speed ``V0`` and exit
+   radius ``r0`` gives, at a point ``p`` with axial distance ``s = (p - c) . n``
+   and radial distance ``r = |(p - c) - s n|``, a speed ``V(s, r)`` along ``n``
+   for ``s >= 0`` and nothing behind the fan (``s < 0``). The radius grows
+   linearly along the axis, ``R(s) = r0 + s tan(spread)``, and the speed decays
+   exponentially along it, with one of two lateral profiles:
 
-       V(s, r) = V0 exp(-s / L_axial) exp(-(r / R(s))^2),   R(s) = r0 + s tan(half_angle)
-       wind    = V(s, r) n  for s >= 0,   0 behind the fan (s < 0)
+   - ``gaussian`` (the shipped lab)::
 
-   i.e. the speed decays exponentially along the axis and as a Gaussian
-   (exponential of the squared radius) across it, in a cone whose 1/e radius
-   ``R(s)`` grows linearly from the fan's radius. This is the kind of model the
-   authors' public fan model uses (a cone-shaped jet decaying exponentially along
-   and across its axis); we take the Gaussian cross-profile rather than
-   ``exp(-r / R)`` because it is smooth on the axis (no gradient kink there for
-   a learned model's derivatives to trip on) and is the measured shape of
-   round-jet velocity profiles. Fans superpose linearly (a simplification: the
-   jets' momenta, not speeds, add where they overlap).
+         V(s, r) = V0 exp(-s / L_axial) exp(-(r / R(s))^2)
+
+     ``R(s)`` the 1/e radius. Smooth on the axis (no gradient kink there for a
+     learned model's derivatives to trip on); the measured shape of round-jet
+     velocity profiles.
+   - ``cone``, the authors' public fan model (A. Spitzer, ``python_utils``,
+     ``WindModel.velocity``: github.com/alspitz/python_utils, ``wind.py`` at
+     commit d89a59c706d743958654daa2c78e8b83c4870637; the same file is in
+     KevinHuang8/DATT, ``python_utils/wind.py``)::
+
+         V(s, r) = V0 exp(-s / L_axial) exp(-max(0, r - R(s)) / L_lateral)
+
+     flat inside ``R(s)`` (there ``R`` is the core's radius), decaying
+     exponentially outside it; continuous at ``R(s)``, with a kink there and a
+     flat top. The authors write rates: their ``decay_long`` is
+     ``1 / L_axial``, ``decay_lat`` is ``1 / L_lateral``, ``radius`` is ``r0``,
+     ``vmax`` is ``V0``, ``coneslope = tan(dispangle)`` is ``tan(spread)``
+     (their defaults: ``decay_lat`` 4 1/m, ``decay_long`` 0.3 1/m,
+     ``dispangle`` 15 deg). They write the two exponentials as a product; we
+     sum the exponents (the same to rounding).
+
+   Fans superpose linearly (a simplification: the jets' momenta, not speeds,
+   add where they overlap). A ``wind.fans`` entry gives one fan
+   (:func:`fans_from_config`): ``position`` (m, relative to ``wind.centre``)
+   is ``c - centre``, ``axis`` is ``n``, ``exit_speed`` ``V0``,
+   ``core_radius`` ``r0``, ``spread_deg`` the spread, ``axial_decay``
+   ``L_axial``, ``lateral_decay`` ``L_lateral`` (``cone`` only), ``profile``
+   the profile.
 2. Turbulence on top, Dryden (:class:`Dryden3`; MIL-HDBK-1797, isotropic
    scales ``L_u = 2 L_v = 2 L_w``), in the frame of the mean flow (``n`` the
-   fans' mean axis, world +x here): the longitudinal component first-order,
+   fans' mean axis, world +x in the shipped lab): the longitudinal component first-order,
    ``H_u ~ 1 / (1 + T s)``, the two transverse ones second-order,
    ``H_v ~ (1 + sqrt(3) T s) / (1 + T s)^2``, with ``T = L_u / V`` the
    correlation time, each discretised exactly for the step ``dt`` and scaled
@@ -67,16 +90,19 @@ volume, a cardboard plate on the vehicle to amplify the wind):
    the inflow are the plant's business, not this module's.
 
 Pure: no sockets, clock or files. The hot path is plain float maths on tuples
-(a few microseconds per call; ``python -m vehicle_sil.wind`` measures it).
+(a few microseconds per call; ``python -m tools.bench`` measures it, part 2).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
+from vehicle_sil import seeds
+
+PROFILES = ("gaussian", "cone")
 _Z3 = (0.0, 0.0, 0.0)
 
 
@@ -112,14 +138,19 @@ def _unit3(v, what: str) -> tuple[float, float, float]:
 
 @dataclass(frozen=True)
 class FanJet:
-    """One fan's jet (module docstring, item 1).
+    """One fan's jet (module docstring, item 1); ``wind.fans`` entries in the
+    configuration (:func:`fans_from_config`).
 
     c_w : fan outlet centre, m, world ENU.
     n_w : blowing axis (normalised on construction).
     V0 : exit speed on the axis, m/s.
-    r0 : exit radius, m (the 1/e radius of the cross-profile at the outlet).
-    half_angle_deg : cone half-angle of the 1/e radius, deg.
+    r0 : exit radius, m: the 1/e radius of the cross-profile at the outlet
+        (``gaussian``), the radius of the flat core (``cone``).
+    half_angle_deg : spread angle of that radius, deg: ``R(s) = r0 + s tan``.
     L_axial : e-folding length of the on-axis speed, m.
+    lateral_decay : ``cone`` only, m: e-folding length of the speed outside
+        ``R(s)``; None for ``gaussian``.
+    profile : ``gaussian`` or ``cone``.
     """
 
     c_w: tuple[float, float, float]
@@ -128,6 +159,8 @@ class FanJet:
     r0: float
     half_angle_deg: float
     L_axial: float
+    lateral_decay: float | None = None
+    profile: str = "gaussian"
 
     def __post_init__(self):
         object.__setattr__(self, "c_w", tuple(float(c) for c in self.c_w))
@@ -142,9 +175,17 @@ class FanJet:
             raise ValueError("FanJet.half_angle_deg must be in [0, 89)")
         if not self.L_axial > 0.0:
             raise ValueError("FanJet.L_axial must be > 0 (use a large value for no decay)")
+        if self.profile not in PROFILES:
+            raise ValueError(f"FanJet.profile must be one of {', '.join(PROFILES)}, not {self.profile!r}")
+        if self.profile == "cone":
+            if self.lateral_decay is None or not self.lateral_decay > 0.0:
+                raise ValueError("FanJet.lateral_decay must be > 0 for profile cone")
+        elif self.lateral_decay is not None:
+            raise ValueError(f"FanJet.lateral_decay applies to profile cone only (None for {self.profile})")
 
     def cone_radius(self, s: float) -> float:
-        """1/e radius of the cross-profile at axial distance ``s`` >= 0, m."""
+        """``R(s)`` at axial distance ``s`` >= 0, m: the cross-profile's 1/e
+        radius (``gaussian``), the flat core's radius (``cone``)."""
         return self.r0 + s * math.tan(math.radians(self.half_angle_deg))
 
     def speed(self, s: float, r: float) -> float:
@@ -152,6 +193,8 @@ class FanJet:
         if s < 0.0:
             return 0.0
         R = self.cone_radius(s)
+        if self.profile == "cone":
+            return self.V0 * math.exp(-s / self.L_axial - max(0.0, r - R) / self.lateral_decay)
         return self.V0 * math.exp(-s / self.L_axial - (r / R) ** 2)
 
     def axial_radial(self, p_w) -> tuple[float, float]:
@@ -173,15 +216,17 @@ class FanJet:
     def _consts(self) -> tuple:
         cx, cy, cz = self.c_w
         nx, ny, nz = self.n_w
+        cone = self.profile == "cone"
         return (cx, cy, cz, nx, ny, nz, float(self.V0), 1.0 / self.L_axial, float(self.r0),
-                math.tan(math.radians(self.half_angle_deg)))
+                math.tan(math.radians(self.half_angle_deg)), cone,
+                1.0 / self.lateral_decay if cone else 0.0)
 
 
 def _field_at(consts: tuple, px: float, py: float, pz: float) -> tuple[float, float, float]:
     """Sum of the jets (precomputed constants) at a point: the hot path."""
     ux = uy = uz = 0.0
     exp = math.exp
-    for cx, cy, cz, nx, ny, nz, V0, inv_L, r0, tan_a in consts:
+    for cx, cy, cz, nx, ny, nz, V0, inv_L, r0, tan_a, cone, inv_lat in consts:
         dx = px - cx
         dy = py - cy
         dz = pz - cz
@@ -192,7 +237,11 @@ def _field_at(consts: tuple, px: float, py: float, pz: float) -> tuple[float, fl
         ey = dy - s * ny
         ez = dz - s * nz
         R = r0 + s * tan_a
-        V = V0 * exp(-s * inv_L - (ex * ex + ey * ey + ez * ez) / (R * R))
+        if cone:
+            out = math.sqrt(ex * ex + ey * ey + ez * ez) - R
+            V = V0 * exp(-s * inv_L - out * inv_lat) if out > 0.0 else V0 * exp(-s * inv_L)
+        else:
+            V = V0 * exp(-s * inv_L - (ex * ex + ey * ey + ez * ez) / (R * R))
         ux += V * nx
         uy += V * ny
         uz += V * nz
@@ -357,9 +406,13 @@ def mean_flow_axis(fans) -> tuple[float, float, float]:
 @dataclass(frozen=True)
 class WindParams:
     """Every setting of :class:`WindDisturbance` (module docstring for the model).
+    No defaults for the physics: a run's come from the configuration's ``wind``
+    section (:func:`wind_params_from_config`; ``configs/defaults.yaml`` holds
+    the numbers and their sources), and a test builds its own or replaces
+    fields of that one.
 
-    fans : the jets (:class:`FanJet`, or tuples ``(c_w, n_w, V0, r0,
-        half_angle_deg, L_axial)`` converted on construction).
+    fans : the jets (:class:`FanJet`, or tuples of its fields converted on
+        construction).
     turb_fraction : turbulence sigma per axis as a fraction of the local mean
         wind speed.
     turb_floor : least turbulence sigma per axis, m/s (room air outside the jets).
@@ -367,31 +420,30 @@ class WindParams:
     turb_form : ``dryden`` (:class:`Dryden3`: first-order along the fans' mean
         axis, the second-order Dryden form across it) or ``first_order``
         (:class:`GaussMarkov3`: first-order on every world axis).
-    turb_block : white-noise block length (rows of 3).
-    seed_stream : when ``make_disturbance`` builds the generator itself, it uses
-        child ``seed_stream`` of ``SeedSequence(cfg.seed)`` (the node uses
-        children 0-2 for onboard noise, pose noise and the link).
     k_drag_plane, k_drag_axial : linear drag, N s/m, in the rotor plane and
         along the thrust axis (horizontal and vertical when level).
     plate_normal_b : plate unit normal, body FLU (normalised on construction).
     plate_area : m^2.  plate_cd : flat-plate drag coefficient.  rho : kg/m^3.
         ``plate_area = 0`` removes the plate.
+    turb_block : white-noise block length (rows); the stream does not depend on it.
     dt : turbulence step, s; None = the node's law period from ``cfg``.
+
+    When ``make_disturbance`` builds the generator itself it draws the
+    ``"wind"`` stream of ``cfg.seed`` (:mod:`vehicle_sil.seeds`).
     """
 
-    fans: tuple = ()
-    turb_fraction: float = 0.15
-    turb_floor: float = 0.1
-    turb_T: float = 0.2
-    turb_form: str = "dryden"
+    fans: tuple
+    turb_fraction: float
+    turb_floor: float
+    turb_T: float
+    turb_form: str
+    k_drag_plane: float
+    k_drag_axial: float
+    plate_normal_b: tuple[float, float, float]
+    plate_area: float
+    plate_cd: float
+    rho: float
     turb_block: int = 1024
-    seed_stream: int = 3
-    k_drag_plane: float = 0.2
-    k_drag_axial: float = 0.1
-    plate_normal_b: tuple[float, float, float] = (1.0, 0.0, 0.0)
-    plate_area: float = 0.05
-    plate_cd: float = 1.28
-    rho: float = 1.225
     dt: float | None = None
 
     def __post_init__(self):
@@ -406,50 +458,10 @@ class WindParams:
             raise ValueError("WindParams.turb_T must be > 0")
         if self.turb_form not in ("dryden", "first_order"):
             raise ValueError(f"WindParams.turb_form must be dryden or first_order, not {self.turb_form!r}")
-        if self.turb_block < 1 or self.seed_stream < 0:
-            raise ValueError("WindParams.turb_block must be >= 1 and seed_stream >= 0")
+        if self.turb_block < 1:
+            raise ValueError("WindParams.turb_block must be >= 1")
         if self.dt is not None and not self.dt > 0.0:
             raise ValueError("WindParams.dt must be > 0 or None")
-
-
-def default_wind_params(centre: Sequence[float] = (0.0, 0.0, 1.5), **over) -> WindParams:
-    """The paper's lab, physically plausible (the paper gives no fan figures).
-
-    The flight volume is centred at ``centre`` (the 3D weave spans x +-1.4 m,
-    y +-0.8 m, z +-0.25 m around it). Two fans stand side by side on the -x side,
-    2.75 m from the centre (1.35 m clear of the weave), at the flight height,
-    0.8 m apart in y, both blowing +x across the volume. They give 7.0 m/s at
-    the centre, 7.4 m/s at the upwind and 5.5 m/s at the downwind end of the
-    weave's x span, 3.0-7.5 m/s over the whole weave box. ``over`` replaces any
-    :class:`WindParams` field (``fans`` included).
-    """
-    cx, cy, cz = (float(c) for c in centre)
-    V0 = 9.0          # m/s: industrial floor / drum fans of 0.5-0.75 m give 6-10 m/s near the outlet
-    r0 = 0.3          # m: a 0.6 m (24 in) fan
-    half_angle = 10.0  # deg, 1/e radius: free round jets spread their half-velocity radius at
-    #                    ~0.094 m/m (Pope, Turbulent Flows, 2000, ch. 5), i.e. 6.4 deg for the 1/e
-    #                    radius; swirling fan jets spread faster (the authors' fan model: 15 deg)
-    L_axial = 4.0     # m: chosen so the centre gets ~7 m/s; the on-axis speed halves ~2.8 m from the
-    #                   fan, as a fan's "throw" does (faster than a free jet's 1/s decay past its core)
-    x_fan = cx - 2.75  # m: 2.5-3 m upwind of the centre
-    fans = tuple(FanJet((x_fan, cy + dy, cz), (1.0, 0.0, 0.0), V0, r0, half_angle, L_axial)
-                 for dy in (-0.4, 0.4))  # side by side: two 0.6 m fans, 0.2 m gap
-    base = dict(
-        fans=fans,
-        turb_fraction=0.15,   # 15 % of the local mean wind (brief; fan-jet turbulence intensities 10-25 %)
-        turb_floor=0.1,       # m/s: room-air drafts outside the jets
-        turb_T=0.2,           # s: eddies of about the jet width (~1 m) convected at ~7 m/s: ~0.15-0.2 s
-        k_drag_plane=0.2,     # N s/m: rotor drag of a ~0.65 kg quadrotor, mass-normalised ~0.3 1/s, the
-        #                       order fitted for small quadrotors (e.g. Faessler et al., RA-L 2018: 0.3-0.6 1/s)
-        k_drag_axial=0.1,     # N s/m: smaller along the thrust axis (no blade-flapping H-force; body drag)
-        plate_normal_b=(1.0, 0.0, 0.0),  # plate faces body forward: yawing turns it in the wind
-        plate_area=0.20 * 0.25,          # m^2: a 20 x 25 cm cardboard plate
-        plate_cd=1.28,        # flat plate normal to the flow (Hoerner, Fluid-Dynamic Drag, 1965)
-        rho=1.225,            # kg/m^3: ISA sea-level air
-        dt=None,              # the node's law period (2 ms at 500 Hz)
-    )
-    base.update(over)
-    return WindParams(**base)
 
 
 # ----------------------------------------------------------- disturbance ---
@@ -545,25 +557,35 @@ def _node_period(cfg) -> float | None:
     return int(round(1e6 / rate)) * 1e-6
 
 
+def fans_from_config(wind) -> tuple[FanJet, ...]:
+    """The :class:`FanJet` of each ``wind.fans`` entry (``configs.schema.Fan``),
+    its ``position`` taken relative to ``wind.centre``."""
+    cx, cy, cz = (float(c) for c in wind.centre)
+    return tuple(FanJet((cx + f.position[0], cy + f.position[1], cz + f.position[2]), f.axis,
+                        f.exit_speed, f.core_radius, f.spread_deg, f.axial_decay, f.lateral_decay,
+                        f.profile)
+                 for f in wind.fans)
+
+
 def wind_params_from_config(cfg) -> WindParams | None:
     """:class:`WindParams` from ``cfg.wind`` (``model: fans``), else ``None``."""
     w = getattr(cfg, "wind", None)
     if w is None or w.model == "none":
         return None
-    base = default_wind_params(w.centre)
-    fans = tuple(replace(f, V0=w.fan_speed) for f in base.fans)
-    return replace(base, fans=fans, turb_fraction=w.turbulence, turb_T=w.correlation_time,
-                   turb_form=w.turbulence_spectrum,
-                   k_drag_plane=w.drag_plane, k_drag_axial=w.drag_axial, plate_area=w.plate_area,
-                   plate_cd=w.plate_cd)
+    return WindParams(fans=fans_from_config(w), turb_fraction=w.turbulence, turb_floor=w.turbulence_floor,
+                      turb_T=w.correlation_time, turb_form=w.turbulence_spectrum,
+                      k_drag_plane=w.drag_plane, k_drag_axial=w.drag_axial, plate_normal_b=w.plate_normal,
+                      plate_area=w.plate_area, plate_cd=w.plate_cd, rho=w.air_density)
 
 
 def make_disturbance(cfg, params: WindParams | None = None, rng: np.random.Generator | None = None):
-    """The disturbance of a run: :class:`NoWind` without ``params`` (the
-    configuration has no wind section yet), else a :class:`WindDisturbance`.
+    """The disturbance of a run: ``params`` if given, else those of ``cfg.wind``
+    (:func:`wind_params_from_config`); :class:`NoWind` when there are none
+    (``wind.model: none``), else a :class:`WindDisturbance`.
 
-    ``rng`` defaults to child ``params.seed_stream`` of ``SeedSequence(cfg.seed)``;
-    ``dt`` to ``params.dt``, else the node's law period from ``cfg``.
+    ``rng`` defaults to the ``"wind"`` stream of ``cfg.seed``
+    (:func:`vehicle_sil.seeds.rng`); ``dt`` to ``params.dt``, else the node's
+    law period from ``cfg``.
     """
     if params is None:
         params = wind_params_from_config(cfg)
@@ -573,44 +595,5 @@ def make_disturbance(cfg, params: WindParams | None = None, rng: np.random.Gener
         seed = getattr(cfg, "seed", None)
         if seed is None:
             raise ValueError("make_disturbance needs an rng or a cfg with a seed")
-        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(params.seed_stream,)))
+        rng = seeds.rng(seed, "wind")
     return WindDisturbance(params, rng, _node_period(cfg))
-
-
-# ------------------------------------------------------------- benchmark ---
-
-def hover_force(params: WindParams | None = None, p_w=None, yaw: float = 0.0):
-    """Mean force (N, world) on a level vehicle at rest at ``p_w`` (default
-    ``(0, 0, 1.5)``, the default flight-volume centre), turbulence off, heading ``yaw``."""
-    params = default_wind_params() if params is None else params
-    params = replace(params, turb_fraction=0.0, turb_floor=0.0, dt=params.dt or 0.002)
-    d = WindDisturbance(params, np.random.default_rng(0))
-    c, s = math.cos(yaw), math.sin(yaw)
-    R = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
-    return d.force_w(0.0, (0.0, 0.0, 1.5) if p_w is None else tuple(p_w), _Z3, R)
-
-
-def _benchmark(n: int = 20000) -> float:
-    """Least mean wall time per ``force_w`` call (us) of the default disturbance,
-    over 5 repeats, the vehicle moving through the field."""
-    import timeit
-
-    d = WindDisturbance(default_wind_params(dt=0.002), np.random.default_rng(1))
-    p = (0.3, -0.2, 1.45)
-    v = (1.2, 0.5, -0.1)
-    c, s = math.cos(0.4), math.sin(0.4)
-    R = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
-    f = d.force_w
-    t = min(timeit.repeat(lambda: f(0.0, p, v, R), number=n, repeat=5))
-    return 1e6 * t / n
-
-
-if __name__ == "__main__":
-    print(f"force_w: {_benchmark():.2f} us per call (default WindParams: two fans, turbulence, plate)")
-    U = FanField(default_wind_params().fans).wind_w((0.0, 0.0, 1.5))
-    for yaw in (0.0, math.pi / 2):
-        F = hover_force(yaw=yaw)
-        Fn = math.sqrt(sum(x * x for x in F))
-        print(f"at rest at (0, 0, 1.5), level, yaw {math.degrees(yaw):3.0f} deg: mean wind "
-              f"{tuple(round(x, 3) for x in U)} m/s, force {tuple(round(x, 3) for x in F)} N, "
-              f"|F| {Fn:.3f} N = {Fn / 0.65:.2f} m/s^2 at 0.65 kg")
