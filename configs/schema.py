@@ -294,7 +294,7 @@ def merge_overrides(a: Mapping, b: Mapping) -> dict:
 def _convert(cls: type, data: Mapping, where: str) -> Any:
     names = {f.name for f in fields(cls)}
     for k in data:
-        if k not in names:                         # sections were merged over the defaults; list items were not
+        if k not in names:                 # sections are merged over the defaults first; list items are not
             raise ConfigError(f"unknown config key '{where}{k}'")
     kwargs = {}
     for f in fields(cls):

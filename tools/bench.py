@@ -7,8 +7,11 @@ else runs on it). Four parts, all measured in one run:
    (``tools.flight.fly``), for the ideal and the rotor plant, with each
    process's peak memory and the ground's in-flight time per pose;
 2. the onboard law's cost per call (``fl_step``, without and with the thrust
-   delay model), the plant step per call for both plants, and the whole vehicle
-   tick (sensing, law, plant, SIM_TRUTH pack and log);
+   delay model), the plant step per call for both plants, the whole vehicle
+   tick (sensing, law, plant, SIM_TRUTH pack and log), and the wind's
+   ``force_w`` per call (the shipped ``wind.fans``, turbulence and plate, as
+   R3 flies them; ``vehicle_sil/wind.py``) with the mean wind and force at the
+   flight volume's centre;
 3. the ground's cost per pose in process (parse ODOMETRY + FL_VEHICLE_STATE,
    ``GroundController.on_pose``, pack FL_DISTURBANCE + FL_SNAP_FF);
 4. encode (pack) and decode (``parse_buffer``) cost and packed size of each of
@@ -295,6 +298,40 @@ def bench_vehicle(timer: Timer) -> dict:
     return res
 
 
+def bench_wind(timer: Timer) -> dict:
+    """The wind's ``force_w`` per call, the vehicle moving through the shipped
+    field (two fans, Dryden turbulence, drag, plate: ``r3_weave``'s wind), and
+    the mean wind and force on a level vehicle at rest at the centre."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from configs.schema import load_config
+    from vehicle_sil.wind import WindDisturbance, make_disturbance, wind_params_from_config
+
+    cfg = load_config("r3_weave")
+    d = make_disturbance(cfg)
+    p = (0.3, -0.2, 1.45)
+    v = (1.2, 0.5, -0.1)
+    c, s = math.cos(0.4), math.sin(0.4)
+    R = (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+    f = d.force_w
+    res = {"n_fans": len(d.params.fans), "profiles": [j.profile for j in d.params.fans],
+           "turbulence": d.params.turb_form, "force_w": timer(lambda: f(0.0, p, v, R))}
+    # at rest at the centre, level, turbulence off: the mean push at two headings
+    still = WindDisturbance(replace(wind_params_from_config(cfg), turb_fraction=0.0, turb_floor=0.0),
+                            np.random.default_rng(0), d.dt)
+    centre = tuple(cfg.wind.centre)
+    res["centre"] = list(centre)
+    res["mass_kg"] = cfg.vehicle.mass
+    res["wind_at_centre"] = list(still.wind_w(0.0, centre))
+    for yaw in (0, 90):
+        c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
+        res[f"force_at_centre_yaw{yaw}"] = list(
+            still.force_w(0.0, centre, (0.0, 0.0, 0.0), (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)))
+    return res
+
+
 # ------------------------------------------------------- 3. ground costs ---
 
 def _vehicle_packets():
@@ -429,6 +466,21 @@ def _fmt_spread(r) -> str:
     return f"(min {r['min_us']:.2f}, max {r['max_us']:.2f}, n={r['number']}x{r['repeat']})"
 
 
+def print_wind(w: dict, period_us: float) -> None:
+    r = w["force_w"]
+    kinds = "/".join(sorted(set(w["profiles"])))
+    label = f"wind force_w ({w['n_fans']} {kinds} fans, {w['turbulence']}, plate)"
+    print(f"   {label:40s} {_us(r)}  {100 * r['median_us'] / period_us:5.2f} % of period  {_fmt_spread(r)}")
+    print("   (a wind flight adds it to every tick; the hover ticks above fly without wind)")
+    U = w["wind_at_centre"]
+    for yaw in (0, 90):
+        F = w[f"force_at_centre_yaw{yaw}"]
+        Fn = math.sqrt(sum(x * x for x in F))
+        print(f"   at rest at the centre {tuple(w['centre'])}, level, yaw {yaw:2d} deg, no turbulence: "
+              f"mean wind {tuple(round(x, 3) for x in U)} m/s, force {tuple(round(x, 3) for x in F)} N, "
+              f"|F| {Fn:.3f} N = {Fn / w['mass_kg']:.2f} m/s^2 at {w['mass_kg']:g} kg")
+
+
 def print_report(fig: dict) -> None:
     m = fig["machine"]
     s = fig["settings"]
@@ -495,6 +547,7 @@ def print_report(fig: dict) -> None:
             print(f"   {'':7s} measured in flight: {lk['wall_us_per_tick']:.1f} us per tick, i.e. "
                   f"{lk['wall_us_per_tick'] - cll - amort:.1f} us per tick beyond this estimate "
                   f"(socket I/O, link bookkeeping, waiting for the ground)")
+    print_wind(fig["wind"], per)
 
     gd = fig["ground"]
     print("\n3. ground, per pose, in process")
@@ -535,6 +588,7 @@ def run(quick: bool) -> dict:
     fig["overhead_ns"] = timer(lambda: None)["median_us"] * 1e3
     fig["lockstep"] = bench_lockstep(duration)
     fig["vehicle"] = bench_vehicle(timer)
+    fig["wind"] = bench_wind(timer)
     fig["ground"] = bench_ground(timer)
     fig["messages"] = bench_messages(timer)
     fig["bench_wall_s"] = time.perf_counter() - t0
