@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import mavlink_dialect as md
 from mavlink_dialect import register_with_mavutil
 from mavlink_dialect.tlog import read_tlog
 from tools.flight import fly
@@ -327,3 +328,43 @@ def test_restarted_ground_takes_over(tmp_path):
     texts = [(t, m.text) for t, m in read_tlog(tmp_path / "v.tlog") if m.get_type() == "STATUSTEXT"]
     t_re = next(t for t, x in texts if "re-connected" in x)
     assert any("mode FLY" in x for t, x in texts if t > t_re)         # flying the new ground's commands
+
+
+def test_unserved_command_is_answered_unsupported(tmp_path):
+    """A COMMAND_LONG on the link (here: take off, which this vehicle does not
+    serve) is answered with COMMAND_ACK, MAV_RESULT_UNSUPPORTED, addressed to
+    its sender, and counted; the flight goes on."""
+    from configs.schema import load_config, shared_hash
+    mod = md.dialect()
+    v, port = _start_vehicle(tmp_path, "--clock", "realtime", "--duration", "2",
+                             "--stats", str(tmp_path / "v.json"))
+    g = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    g.bind(("127.0.0.1", 0))
+    g.settimeout(10.0)
+    mav = md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID)
+    parser = md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID)
+    acks = []
+    try:
+        hello = mod.MAVLink_fl_hello_message(md.DIALECT_HASH, shared_hash(load_config("hover")), 1,
+                                             mod.FL_ROLE_GROUND)
+        g.sendto(md.pack(hello, mav), ("127.0.0.1", port))
+        sent = False
+        while not acks:
+            data, _ = g.recvfrom(65536)
+            for m in parser.parse_buffer(data) or []:
+                if m.get_type() == "FL_HELLO" and not sent:
+                    cmd = mod.MAVLink_command_long_message(md.VEHICLE_SYSID, md.VEHICLE_COMPID,
+                                                           mod.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 0, 1.0)
+                    g.sendto(md.pack(cmd, mav), ("127.0.0.1", port))
+                    sent = True
+                elif m.get_type() == "COMMAND_ACK":
+                    acks.append(m)
+        v.communicate(timeout=60)
+    finally:
+        v.kill()
+        g.close()
+    a = acks[0]
+    assert a.command == mod.MAV_CMD_NAV_TAKEOFF and a.result == mod.MAV_RESULT_UNSUPPORTED
+    assert (a.target_system, a.target_component) == (md.GROUND_SYSID, md.GROUND_COMPID)
+    stats = json.loads((tmp_path / "v.json").read_text())
+    assert stats["counters"]["commands_unsupported"] == 1 and stats["rejected"]["unserved"] >= 1

@@ -74,6 +74,7 @@ class Counters:
     late_ticks: int = 0
     watchdog_trips: int = 0
     mode_changes: int = 0
+    commands_unsupported: int = 0   # COMMAND_LONG / COMMAND_INT on the link, answered MAV_RESULT_UNSUPPORTED
     by_type: dict = field(default_factory=dict)
 
 
@@ -301,6 +302,17 @@ class VehicleNode:
             self._into_uplink(msg, t_now_us, None)     # answered when the link delivers it
         else:
             rj.unserved += 1               # COMMAND_LONG, REQUEST_DATA_STREAM, FTP...: not served
+            if typ == "COMMAND_LONG" or typ == "COMMAND_INT":
+                self._ack_unsupported(msg)
+
+    def _ack_unsupported(self, msg) -> None:
+        """A command this vehicle does not serve is answered, as an autopilot
+        answers: COMMAND_ACK with MAV_RESULT_UNSUPPORTED, to its sender, on the
+        downlink (emulated like every other packet)."""
+        m = self.mod
+        self.c.commands_unsupported += 1
+        self._send_down(m.MAVLink_command_ack_message(msg.command, m.MAV_RESULT_UNSUPPORTED, 0, 0,
+                                                      msg.get_srcSystem(), msg.get_srcComponent()))
 
     def _into_uplink(self, msg, t_now_us: int, pose_time: int | None) -> None:
         """Put a ground message on the emulated uplink at its send time."""
