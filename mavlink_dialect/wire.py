@@ -112,12 +112,15 @@ class Receiver:
     Parameters
     ----------
     mav : MAVLink
-        A generated ``MAVLink`` object of our dialect (used for ``decode`` only).
+        A generated ``MAVLink`` object of our dialect (used for ``decode``
+        only), without a signing key: with one, pymavlink's ``decode`` would
+        run its own signature check, the one that moves the timestamp first.
+        ``ValueError`` if it has one.
     peer_sysid : int
         The only system id accepted.
     key : bytes or None
         With a key and ``require_signed``, only correctly signed, fresh
-        packets pass.
+        packets pass (``require_signed`` without a key: ``ValueError``).
     """
 
     mav: object
@@ -127,6 +130,13 @@ class Receiver:
     rejects: Rejects = field(default_factory=Rejects)
     accepted: int = 0
     _streams: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if getattr(getattr(self.mav, "signing", None), "secret_key", None) is not None:
+            raise ValueError("Receiver: the codec must have no signing key (the Receiver verifies "
+                             "signatures itself)")
+        if self.require_signed and self.key is None:
+            raise ValueError("Receiver: require_signed needs a key")
 
     def decode_datagram(self, data: bytes) -> list:
         r = self.rejects

@@ -779,27 +779,22 @@ def test_receiver_signing_unit():
     assert rx.rejects.total() == 4
 
 
-def test_pymavlink_decode_is_locked_out_by_the_same_sequence():
-    """Why the processes do not use pymavlink's own signature check: its
-    ``check_signature`` stores the stream's timestamp before verifying the
-    signature (pymavlink issue 961), so one forged far-future packet makes it
-    refuse every genuine packet that follows. (If this starts to fail,
-    pymavlink has been fixed.)"""
+def test_receiver_forgeries_further_and_further_ahead_lock_nobody_out():
+    """The attack on pymavlink's own check (its ``check_signature`` stores the
+    stream's timestamp before verifying: pymavlink issue 961), pressed on our
+    Receiver: forgeries with ever later far-future timestamps interleaved with
+    the genuine stream. Every genuine packet passes, in order; every forgery is
+    counted as a bad signature and as nothing else."""
     mod = md.dialect()
     good = _signed(KEY, TS0)
-    dec = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
-    dec.signing.secret_key = KEY
-    assert dec.decode(bytearray(_snap(mod, good, t=1000))).time_usec == 1000
-    with pytest.raises(mod.MAVError):
-        dec.decode(bytearray(_snap(mod, _signed(WRONG, 2 ** 47))))
-    assert dec.signing.stream_timestamps[(0, md.GROUND_SYSID, md.GROUND_COMPID)] >= 2 ** 47  # moved by a forgery
-    with pytest.raises(mod.MAVError, match="signature"):
-        dec.decode(bytearray(_snap(mod, good, t=2000)))        # the genuine sender is locked out
-    # our Receiver, fed the same three packets, takes the genuine ones
     rx = _receiver()
-    good = _signed(KEY, TS0)
-    seq = [_snap(mod, good, t=1000), _snap(mod, _signed(WRONG, 2 ** 47)), _snap(mod, good, t=2000)]
-    assert [len(rx.decode_datagram(p)) for p in seq] == [1, 0, 1]
+    taken = []
+    for k in range(1, 51):
+        forged = _snap(mod, _signed(WRONG, 2 ** 47 + k * 10 ** 9))
+        assert rx.decode_datagram(forged) == []
+        taken += [m.time_usec for m in rx.decode_datagram(_snap(mod, good, t=k))]
+    assert taken == list(range(1, 51)) and rx.accepted == 50
+    assert rx.rejects.as_dict() == {**Rejects().as_dict(), "bad_signature": 50}
 
 
 def test_empty_datagram_is_counted():

@@ -1,6 +1,10 @@
 """mavlink_dialect.wire: per-datagram framing, reject counting, signing."""
+import struct
+
+import pytest
+
 import mavlink_dialect as md
-from mavlink_dialect.wire import Receiver, enable_signing, strip_signature
+from mavlink_dialect.wire import Receiver, Rejects, enable_signing, strip_signature
 
 KEY = bytes(range(32))
 WRONG = bytes(32)
@@ -38,23 +42,57 @@ def test_forged_future_timestamp_does_not_lock_the_ground_out():
     assert len(rx.decode_datagram(_snap(real, 3))) == 1
 
 
-def test_pymavlinks_own_check_is_locked_out_by_the_same_packet():
-    """Why we verify ourselves: pymavlink 2.4.50 stores the timestamp first."""
-    mav = md.new_mavlink(1, 1)
-    mav.signing.secret_key = KEY
+def _with_timestamp(pkt: bytes, ts: int) -> bytes:
+    """A signed packet with its signing timestamp rewritten (signature left as it was)."""
+    b = bytearray(pkt)
+    b[-12:-6] = struct.pack("<IH", ts & 0xFFFFFFFF, ts >> 32)
+    return bytes(b)
+
+
+def test_the_signature_covers_the_timestamp_and_is_checked_first():
+    """A genuine packet with its timestamp pushed far ahead no longer verifies:
+    refused as a bad signature, and the stream has not moved (the genuine
+    sender carries on). A far-future packet signed with the right key is
+    believed, so the order of the checks is what protects the stream: after
+    it, the genuine sender's older timestamps are replays."""
+    rx = Receiver(md.new_mavlink(1, 1), md.GROUND_SYSID, key=KEY, require_signed=True)
     real = _ground(KEY, ts=10**12)
-    mav.decode(bytearray(_snap(real, 1)))
-    forged = bytearray(_snap(_ground(WRONG, ts=2**47), 2))
-    try:
-        mav.decode(forged)
-    except Exception:
-        pass
-    try:
-        mav.decode(bytearray(_snap(real, 3)))
-        locked_out = False
-    except Exception:
-        locked_out = True
-    assert locked_out
+    assert len(rx.decode_datagram(_snap(real, 1))) == 1
+    assert rx.decode_datagram(_with_timestamp(_snap(real, 2), 2**47)) == []
+    assert rx.rejects.as_dict() == {**Rejects().as_dict(), "bad_signature": 1}
+    assert [m.time_usec for m in rx.decode_datagram(_snap(real, 3))] == [3]
+    assert len(rx.decode_datagram(_snap(_ground(KEY, ts=2**47), 4))) == 1
+    assert rx.decode_datagram(_snap(real, 5)) == [] and rx.rejects.replayed == 1
+    assert rx.accepted == 3 and rx.rejects.total() == 2
+
+
+def test_each_signing_stream_keeps_its_own_timestamp():
+    """Streams are (link id, system, component): a second link of the same
+    ground starts far behind the first and is not a replay; a replay within
+    either stream still is."""
+    rx = Receiver(md.new_mavlink(1, 1), md.GROUND_SYSID, key=KEY, require_signed=True)
+    link0 = _ground(KEY, ts=2**40)
+    link1 = md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID)
+    enable_signing(link1, KEY, 10**9, link_id=1)
+    first0 = _snap(link0, 1)
+    assert len(rx.decode_datagram(first0)) == 1
+    first1 = _snap(link1, 2)
+    assert len(rx.decode_datagram(first1)) == 1
+    assert rx.decode_datagram(first1) == [] and rx.decode_datagram(first0) == []
+    assert rx.rejects.as_dict() == {**Rejects().as_dict(), "replayed": 2}
+    assert len(rx.decode_datagram(_snap(link0, 3) + _snap(link1, 4))) == 2
+
+
+def test_receiver_refuses_a_codec_with_a_key_and_signing_without_one():
+    """The Receiver verifies signatures itself; a codec with a signing key
+    would run pymavlink's own check inside ``decode`` (the one that moves the
+    timestamp first), so it is refused when the Receiver is made."""
+    codec = md.new_mavlink(1, 1)
+    enable_signing(codec, KEY, 10**12)
+    with pytest.raises(ValueError, match="codec"):
+        Receiver(codec, md.GROUND_SYSID, key=KEY, require_signed=True)
+    with pytest.raises(ValueError, match="needs a key"):
+        Receiver(md.new_mavlink(1, 1), md.GROUND_SYSID, require_signed=True)
 
 
 def test_framing_and_kinds():
