@@ -17,7 +17,9 @@ VENV="${QUADFL_VENV:-.venv}"
 if [ ! -x "$VENV/bin/python" ]; then
   "$PY" -m venv "$VENV"
 fi
-pip_q() { "$VENV/bin/python" -m pip install --disable-pip-version-check -q "$@"; }
+# Every install is held to the versions in constraints.txt (the ones the suite
+# was last run green with): a new release upstream cannot change a run.
+pip_q() { "$VENV/bin/python" -m pip install --disable-pip-version-check -q -c constraints.txt "$@"; }
 
 if [ "$what" = demo ]; then
   pip_q .
