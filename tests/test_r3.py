@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from configs.schema import ConfigError, load_config
-from tools.experiments_r3 import run_r3, weave_metrics
+from tools.experiments_r3 import run_r3, weave_metrics, yaw_metrics
 from tools.flight import fly
 
 SHORT = {"duration": 8.5}          # 1 s hover, 2 s entry, ~1 circuit
@@ -90,9 +90,20 @@ def test_l1_sweep_flies_the_learner_once_and_averages_seeds(tmp_path):
     from tools.experiments_r3 import run_sweep
     s = run_sweep(tmp_path, "l1", [5.0, 20.0], [1, 2], 1, {"duration": 3.0})
     w0, w1 = s["rows"][0]["weave"], s["rows"][1]["weave"]
-    assert w0["fl+issgpr"] == w1["fl+issgpr"]              # the learner does not depend on omega_c
     assert not (tmp_path / "l1-20" / "weave" / "seed1" / "fl+issgpr").exists()
     assert w0["fl+l1"] != w1["fl+l1"]
+    # every row's per-seed figures are those of the flights behind it, read back from
+    # their logs: fl+l1 flown at the row's own omega_c, fl+issgpr (omega_c plays no
+    # part in it) where it was flown, under the first value
+    for row in s["rows"]:
+        for kind, metric, key in (("weave", weave_metrics, "mean_error_m"), ("yaw", yaw_metrics, "mean_speed_m_s")):
+            for sd in ("seed1", "seed2"):
+                l1_run = tmp_path / f"l1-{row['value']:g}" / kind / sd / "fl+l1" / "trial1"
+                ml_run = tmp_path / "l1-5" / kind / sd / "fl+issgpr" / "trial1"
+                assert load_config(l1_run / "config.yaml").l1.omega_c == row["value"]
+                got = row[kind]["per_seed"][sd]
+                assert got["fl+l1"] == pytest.approx(metric(l1_run)[key], rel=1e-12), (row["value"], kind, sd)
+                assert got["fl+issgpr"] == pytest.approx(metric(ml_run)[key], rel=1e-12), (row["value"], kind, sd)
     per = w1["per_seed"]
     assert set(per) == {"seed1", "seed2"}
     assert w1["fl+l1"] == pytest.approx((per["seed1"]["fl+l1"] + per["seed2"]["fl+l1"]) / 2)
