@@ -31,7 +31,7 @@ link:
     burst_len: null           # packets; null: independent (Bernoulli) loss; a number: Gilbert-Elliott bursts of this mean length
     duplicate: 0.0            # probability a packet arrives twice
     corrupt: 0.0              # probability one byte is flipped (the packet then fails its CRC)
-    preset: null              # radio-2g4 (~1 Mbit/s) | telemetry-57k6 (57.6 kbit/s): fills rate, overhead, queue limit where null
+    preset: null              # radio-2g4 (1 Mbit/s) | telemetry-57k6 (57.6 kbit/s): sets only rate, overhead, queue limit (where null / 0; vehicle_sil/link.py); latency, jitter, loss, duplicate, corrupt stay as set here
     rate_bytes_s: null        # B/s air rate with a send queue; null: unlimited
     overhead_bytes: 0         # bytes of radio framing per packet on the air
     queue_limit_bytes: null   # bytes the send queue holds before it drops; null: unbounded
@@ -45,7 +45,7 @@ link:
     burst_len: null           # packets; null: independent (Bernoulli) loss; a number: Gilbert-Elliott bursts of this mean length
     duplicate: 0.0            # probability a packet arrives twice
     corrupt: 0.0              # probability one byte is flipped (the packet then fails its CRC)
-    preset: null              # radio-2g4 (~1 Mbit/s) | telemetry-57k6 (57.6 kbit/s): fills rate, overhead, queue limit where null
+    preset: null              # radio-2g4 (1 Mbit/s) | telemetry-57k6 (57.6 kbit/s): sets only rate, overhead, queue limit (where null / 0; vehicle_sil/link.py); latency, jitter, loss, duplicate, corrupt stay as set here
     rate_bytes_s: null        # B/s air rate with a send queue; null: unlimited
     overhead_bytes: 0         # bytes of radio framing per packet on the air
     queue_limit_bytes: null   # bytes the send queue holds before it drops; null: unbounded

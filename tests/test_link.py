@@ -15,6 +15,19 @@ from configs.schema import load_config
 from vehicle_sil.link import (
     DRAWS_PER_PACKET, PRESETS, DelayLine, Delivery, LinkDirection, LinkParams, apply_corruption,
     load_trace, make_links, make_links_from_params)
+from vehicle_sil.link_config import link_params
+
+# What a preset does not set, as a scenario might: a fixed latency, jitter, bursty
+# loss, duplicates, a little corruption (so that every draw of the model is exercised).
+LOSSY = {"radio-2g4": dict(latency_ms=2.0, jitter_ms=0.5, jitter_dist="exponential", loss=0.01,
+                           burst_len=3.0, duplicate=0.001),
+         "telemetry-57k6": dict(latency_ms=20.0, jitter_ms=20.0, jitter_dist="uniform", loss=0.02,
+                                burst_len=4.0, duplicate=0.0005, corrupt=0.0001)}
+
+
+def radio(name: str) -> LinkParams:
+    """A preset's three fields (rate, overhead, queue limit) with LOSSY's others."""
+    return LinkParams(**dataclasses.asdict(PRESETS[name]), **LOSSY[name])
 
 
 def rng(seed=0):
@@ -71,7 +84,7 @@ def test_arrivals_never_before_min_latency(tmp_path):
         LinkParams(latency_ms=1.5, rate_bytes_s=7200, overhead_bytes=10, duplicate=0.3,
                    queue_limit_bytes=2000, blackouts=((0.1, 0.05),)),
         LinkParams(latency_ms=0.25, trace=trace, in_order=False, rate_bytes_s=50_000, overhead_bytes=7),
-        *PRESETS.values(),
+        *(radio(name) for name in PRESETS),
     ]
     g = rng(11)
     for i, p in enumerate(configs):
@@ -245,7 +258,7 @@ def test_a_corrupted_packet_differs_in_exactly_one_byte():
 
 
 def test_transmit_deliver_and_transmit_packet_draw_the_same_stream():
-    p = PRESETS["telemetry-57k6"]
+    p = radio("telemetry-57k6")
     links = [LinkDirection.from_params(p, rng(9)) for _ in range(3)]
     pkt = b"x" * 33
     for i in range(3000):
@@ -446,7 +459,7 @@ def _run(link, n=3000):
 
 
 def test_same_seed_same_arrivals_different_seed_differs():
-    p = PRESETS["telemetry-57k6"]
+    p = radio("telemetry-57k6")
     a = LinkDirection.from_params(p, rng(42))
     b = LinkDirection.from_params(p, rng(42))
     c = LinkDirection.from_params(p, rng(43))
@@ -465,14 +478,45 @@ def test_same_seed_same_arrivals_different_seed_differs():
 def test_presets_are_usable():
     assert PRESETS["radio-2g4"].rate_bytes_s == 125_000
     t = PRESETS["telemetry-57k6"]
-    assert t.rate_bytes_s == 7200 and t.overhead_bytes == 10
-    for name, p in PRESETS.items():
-        link = LinkDirection.from_params(p, rng(0))
+    assert t.rate_bytes_s == 7200 and t.overhead_bytes == 12 and t.queue_limit_bytes == 1850
+    for name in PRESETS:
+        link = LinkDirection.from_params(radio(name), rng(0))
         _run(link, 2000)
         s = link.stats()
         assert s["sent"] == 2000, name
         lost = sum(v for k, v in s.items() if k.startswith("lost_"))
         assert s["delivered"] - s["duplicated"] + lost == s["sent"], name
+
+
+PRESET_FIELDS = {"rate_bytes_s", "overhead_bytes", "queue_limit_bytes"}
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_a_preset_sets_its_three_fields_and_nothing_else(name):
+    """Through the scenario: a preset on the uplink changes exactly the air
+    rate, the overhead and the queue limit of that direction, to the preset's;
+    latency, jitter, loss, duplicates and corruption stay the scenario's, and
+    the downlink is untouched. A value the scenario sets itself wins."""
+    assert {f.name for f in dataclasses.fields(PRESETS[name])} == PRESET_FIELDS
+    link = {"uplink_latency_ms": 7.0,
+            "uplink": {"jitter_ms": 3.0, "jitter_dist": "normal", "loss": 0.05, "burst_len": 2.0,
+                       "duplicate": 0.01, "corrupt": 0.002}}
+    plain = load_config("hover", {"link": link})
+    with_preset = load_config("hover", {"link": {**link, "uplink": {**link["uplink"], "preset": name}}})
+    before, after = link_params(plain, "uplink"), link_params(with_preset, "uplink")
+    changed = {f.name for f in dataclasses.fields(LinkParams)
+               if getattr(before, f.name) != getattr(after, f.name)}
+    pr = PRESETS[name]
+    assert changed == PRESET_FIELDS - ({"queue_limit_bytes"} if pr.queue_limit_bytes is None else set())
+    assert (after.rate_bytes_s, after.overhead_bytes, after.queue_limit_bytes) == \
+        (pr.rate_bytes_s, pr.overhead_bytes, pr.queue_limit_bytes)
+    assert (after.latency_ms, after.jitter_ms, after.jitter_dist, after.loss, after.burst_len,
+            after.duplicate, after.corrupt) == (7.0, 3.0, "normal", 0.05, 2.0, 0.01, 0.002)
+    assert link_params(with_preset, "downlink") == link_params(plain, "downlink")
+    own = load_config("hover", {"link": {"uplink": {"preset": name, "rate_bytes_s": 1000.0,
+                                                    "overhead_bytes": 3, "queue_limit_bytes": 500}}})
+    p = link_params(own, "uplink")
+    assert (p.rate_bytes_s, p.overhead_bytes, p.queue_limit_bytes) == (1000.0, 3, 500)
 
 
 def test_params_validation():

@@ -126,7 +126,10 @@ def add_link_options(ap) -> None:
     g.add_argument("--blackout", action="append", default=[], metavar="START:DURATION",
                    help="s: cut the uplink (repeatable)")
     g.add_argument("--link-trace", metavar="CSV[:CSV]", help="per-packet delays and losses from a trace")
-    g.add_argument("--link-preset", metavar="NAME[:NAME]", help="radio-2g4 | telemetry-57k6")
+    g.add_argument("--link-preset", metavar="NAME[:NAME]",
+                   help="radio-2g4 | telemetry-57k6: sets only the radio's air rate, framing overhead and "
+                        "queue limit (where not set); latency, jitter, loss, duplicates and corruption "
+                        "stay the scenario's")
 
 
 def _split(opt: str, raw: str, conv) -> tuple:

@@ -127,7 +127,7 @@ import numpy as np
 
 __all__ = [
     "DRAWS_PER_PACKET", "JITTER_DISTS", "PRESETS", "TRACE_HEADER",
-    "Delivery", "DelayLine", "LinkDirection", "LinkParams",
+    "Delivery", "DelayLine", "LinkDirection", "LinkParams", "RadioPreset",
     "apply_corruption", "load_trace", "make_links", "make_links_from_params",
 ]
 
@@ -573,35 +573,37 @@ def make_links_from_params(up: LinkParams, down: LinkParams,
 
 
 # --------------------------------------------------------------------- presets
-# Starting points, not measurements: replace them with a trace or numbers from
-# your own radio when it matters.
-PRESETS: dict[str, LinkParams] = {
-    # A 2.4 GHz packet data radio with ~1 Mbit/s on the air (e.g. nRF24L01+
-    # Enhanced ShockBurst at its 1 Mbps air data rate, per the Nordic datasheet;
-    # the brief's "~1 Mbit/s" = 125000 B/s). Assumptions: ~8 bytes framing per
-    # packet (preamble 1 + address 5 + control ~1 + CRC 2 in ESB), ~2 ms fixed
-    # one-way latency through the UART/USB bridges on both ends, retransmission
-    # jitter modelled as exponential with 0.5 ms mean, 1 % loss in short bursts
-    # (3 packets: 2.4 GHz interference from Wi-Fi is bursty), rare duplicates
-    # (a lost auto-ack makes the sender retransmit), no corruption reaching
-    # the application (the radio's CRC drops damaged frames, which is loss).
-    "radio-2g4": LinkParams(
-        latency_ms=2.0, jitter_ms=0.5, jitter_dist="exponential", in_order=True,
-        loss=0.01, burst_len=3.0, duplicate=0.001, corrupt=0.0,
-        rate_bytes_s=125000.0, overhead_bytes=8, queue_limit_bytes=None),
-    # A 57.6 kbit/s telemetry radio (SiK firmware on Si1000: 3DR/HolyBro/RFD
-    # class). 57600 is the SiK default serial speed (ArduPilot/SiK
-    # Firmware/radio/serial.c, "57600 - default"); the brief's 57.6 kbit/s =
-    # 7200 B/s is taken as the air rate (note: with 8N1 UART framing the serial
-    # side carries only 5760 B/s). ~10 bytes framing per air packet
-    # (preamble, sync word, header, CRC: assumption). Queue limit 1850 bytes:
-    # the Si1000 serial receive buffer (RX_BUFF_MAX in the same file), where
-    # data waits for its TDM slot; SiK discards bytes that do not fit. TDM
-    # slots make latency large and jittery: assumed 20 ms fixed + uniform
-    # 0..20 ms; 2 % loss in bursts of 4 (fading); rare duplicates and a small
-    # residual corruption for the MAVLink CRC to catch (assumptions).
-    "telemetry-57k6": LinkParams(
-        latency_ms=20.0, jitter_ms=20.0, jitter_dist="uniform", in_order=True,
-        loss=0.02, burst_len=4.0, duplicate=0.0005, corrupt=0.0001,
-        rate_bytes_s=7200.0, overhead_bytes=10, queue_limit_bytes=1850),
+
+@dataclass(frozen=True)
+class RadioPreset:
+    """What a named radio sets in a link direction: its air rate, its framing
+    overhead per packet and its send-queue limit, and nothing else. Latency,
+    jitter, loss, duplication and corruption depend on the installation, not
+    the datasheet: they always come from the scenario
+    (:func:`vehicle_sil.link_config.link_params` merges a preset in)."""
+    rate_bytes_s: float
+    overhead_bytes: int
+    queue_limit_bytes: int | None     # None: no published limit (unbounded)
+
+
+PRESETS: dict[str, RadioPreset] = {
+    # A 2.4 GHz packet radio at 1 Mbit/s on the air: nRF24L01+ Enhanced
+    # ShockBurst at its 1 Mbps air data rate (Nordic nRF24L01+ Product
+    # Specification v1.0, section 7.3), 125000 B/s. Framing per air packet:
+    # preamble 1 byte + address 5 (3-5, the widest) + packet control field
+    # 9 bits + CRC 2 (1-2) = 9.125 bytes, taken as 9. (An air packet carries
+    # at most 32 bytes of payload; the model charges the framing once per
+    # MAVLink packet.) No queue limit: what queues is the host-side bridge in
+    # front of the radio, and no datasheet gives its size.
+    "radio-2g4": RadioPreset(rate_bytes_s=125000.0, overhead_bytes=9, queue_limit_bytes=None),
+    # A SiK telemetry radio (Si1000: 3DR/HolyBro/RFD class), at the 57.6 kbit/s
+    # (7200 B/s) it is named for, taken as the air rate. SiK's defaults
+    # (ArduPilot/SiK Firmware/radio/parameters.c): SERIAL_SPEED 57 (57600 baud,
+    # 5760 B/s with 8N1 framing) and AIR_SPEED 64 kbit/s, shared by both
+    # directions in TDM. Framing per air packet (Firmware/radio/radio.c,
+    # radio_configure): preamble 40 bits (5 bytes) + sync word 2 + header 2
+    # (the net id) + packet length 1 + CRC-16 2 = 12 bytes. Queue limit 1850
+    # bytes: the serial receive buffer (RX_BUFF_MAX in Firmware/radio/serial.c),
+    # where data waits for its TDM slot; bytes that do not fit are discarded.
+    "telemetry-57k6": RadioPreset(rate_bytes_s=7200.0, overhead_bytes=12, queue_limit_bytes=1850),
 }

@@ -10,9 +10,10 @@ from vehicle_sil.link import PRESETS, LinkDirection, LinkParams, make_links_from
 
 def link_params(cfg: Config, direction: str) -> LinkParams:
     """:class:`~vehicle_sil.link.LinkParams` of one direction (``'uplink'`` |
-    ``'downlink'``). A ``preset`` names a radio and supplies its air rate,
-    framing overhead and queue limit where the scenario leaves those null (rate,
-    queue) or zero (overhead); latency, jitter, loss, duplication and corruption
+    ``'downlink'``). A ``preset`` names a radio (a
+    :class:`~vehicle_sil.link.RadioPreset`) and supplies its air rate, framing
+    overhead and queue limit where the scenario leaves those null (rate, queue)
+    or zero (overhead); latency, jitter, loss, duplication and corruption
     always come from the scenario. Raises ``ValueError`` naming the direction."""
     d = getattr(cfg.link, direction)
     rate, overhead, queue = d.rate_bytes_s, int(d.overhead_bytes), d.queue_limit_bytes
