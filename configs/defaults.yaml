@@ -132,7 +132,7 @@ learner:                      # ISSGPR (offboard/issgpr.py; paper section III.C,
   state_out: null             # npz the ground saves its model to when it stops
 
 l1:                           # L1 adaptive estimate of the acceleration disturbance (offboard/l1.py; Michini and How 2009)
-  a_s: 1.0                    # 1/s, state predictor pole: at 100 Hz the estimate settles at exp(-a_s T) of the disturbance (0.99 here, 0.905 at 10; offboard/l1.py)
+  a_s: 1.0                    # 1/s, state predictor rate (A_s = -a_s I: its pole is at -a_s); with the deadbeat law it only sets the gain: at the pose period T the estimate settles at exp(-a_s T) of the disturbance (0.99 here at 100 Hz, 0.905 at 10; offboard/l1.py)
   omega_c: 7.0               # rad/s, low-pass filter bandwidth: the best weave error of a sweep on r3_weave over seeds 1, 2 (mocap noise 1 mm, differentiated velocity, tau_u 10, Dryden turbulence): 3: 107.9 mm, 5: 88.9, 7: 83.7, 10: 85.8, 15: 100.4, 20: 119.0, 30: 159.3 (quadfl experiment r3-sweep --what l1)
 
 ground:

@@ -14,13 +14,15 @@ Cache layout::
 where ``key16`` is the first 16 hex digits of sha256(XML bytes, pymavlink
 version, generation recipe), and ``<tag>`` is the interpreter's cache tag
 (``cpython-311``), so interpreters of different versions share one cache.
-``~/.cache`` stands in for an unset ``XDG_CACHE_HOME``, and a folder in the
-system temporary directory for a cache that cannot be written.  Files are
-written under temporary names and renamed into place, so processes racing on an
-empty cache each see either nothing or a complete file.
+``~/.cache`` stands in for an unset (or relative) ``XDG_CACHE_HOME``, and a
+folder in the system temporary directory for a cache that cannot be written.
+Files are written under temporary names and renamed into place, so processes
+racing on an empty cache each see either nothing or a complete file.
 
 Submodules: ``frames`` (ENU/FLU <-> NED/FRD, the only place this conversion is
-done) and ``tlog`` (the telemetry log writer and reader).
+done), ``tlog`` (the telemetry log writer and reader) and ``wire`` (receiving:
+per-datagram framing, rejects counted by kind, MAVLink 2 signing verified
+before the stream's timestamp moves).
 """
 
 from __future__ import annotations
@@ -52,6 +54,7 @@ __all__ = [
     "dialect",
     "ensure_generated",
     "new_mavlink",
+    "pack",
     "register_with_mavutil",
     "xml_hash",
 ]
@@ -332,8 +335,10 @@ def new_mavlink(src_system: int, src_component: int) -> object:
     -------
     MAVLink
         With ``robust_parsing = True``: ``parse_buffer`` returns bad input as
-        ``BAD_DATA`` messages instead of raising.  Use ``msg.pack(mav)`` to
-        encode and ``parse_buffer`` / ``decode`` to decode.
+        ``BAD_DATA`` messages instead of raising.  Encode with
+        ``pack(msg, mav)`` (this module's: it advances the sequence number;
+        ``msg.pack(mav)`` alone does not); decode through
+        ``mavlink_dialect.wire.Receiver`` (or ``parse_buffer`` / ``decode``).
     """
     mav = dialect().MAVLink(None, srcSystem=src_system, srcComponent=src_component)
     mav.robust_parsing = True

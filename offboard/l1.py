@@ -55,8 +55,9 @@ Properties that follow (and that the tests check):
   *not* ``d``: the piecewise-constant law drives the next error to zero as if
   the disturbance had stopped, so it recovers only the decayed part; the
   shortfall ``1 - exp(-a_s T_s)`` vanishes as ``T_s -> 0`` (the theory's
-  limit) but is 9.5 % at the defaults (``a_s = 10 1/s``, 100 Hz). A smaller
-  ``a_s`` reduces it (``a_s = 1``: 1 %).
+  limit) but is 9.5 % at this class's default ``a_s = 10 1/s`` and 100 Hz. A
+  smaller ``a_s`` reduces it: the scenarios' ``l1.a_s = 1`` (configs/defaults.yaml)
+  gives 1 %.
 - Tracking a disturbance of frequency ``w << pi / T_s``: the first-order filter's
   ``q / (1 + j w / omega_c)``, plus a lag of about half a sample from the
   interval mean in ``y`` and the discrete filter (which cancel to first order).
@@ -91,8 +92,9 @@ Variant option. ``predictor_input="filtered"`` drives the predictor with the
 filtered estimate instead of ``sigma_ad`` (the filter inside the adaptation
 loop). That is not the L1 architecture, where the filter sits only on the
 channel to the control (here ``f_e``); it couples predictor and filter into
-a lightly damped second-order loop (at the defaults, poles of radius
-``sqrt(q (1 - alpha))`` ~ 0.905 and ~36 % overshoot to a step) with the same
+a lightly damped second-order loop (at this class's defaults ``a_s = omega_c =
+10``, 100 Hz: poles of radius ``sqrt(q (1 - alpha))`` ~ 0.905 and ~36 %
+overshoot to a step) with the same
 ``exp(-a_s T_s)`` steady-state gain. Kept for comparison only.
 
 Pure: numpy only; no sockets, no clocks, time comes in as ``t`` [s].
@@ -125,7 +127,10 @@ class L1Estimator:
     Parameters
     ----------
     a_s : float
-        Predictor pole [1/s], ``A_s = -a_s I``. Default 10.
+        Predictor rate [1/s]: ``A_s = -a_s I``, so the predictor's error pole
+        is at ``-a_s``. With the deadbeat law it sets only the estimate's
+        steady-state gain ``exp(-a_s T_s)`` (see the module notes). Default 10
+        (the scenarios use ``l1.a_s = 1``).
     omega_c : float
         Low-pass filter bandwidth [rad/s]. Default 10 (to be chosen by a sweep).
     gravity : float

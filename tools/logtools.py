@@ -64,10 +64,13 @@ fixed latency (no jitter, bandwidth limit or trace); otherwise the downlink
 delays and the uplink send times are off by what the downlink added, and the
 README says so.  The round trip pose -> answer delivered to the law is
 measured entirely on the vehicle clock and is reported in the README as a
-check of the configured ``L_down + L_up``.  In a realtime run the same
-reconstruction is used, so the uplink delays then also hold the ground's
-compute time and the loopback transfer.  Measured ground-side times need the
-two clocks related (a realtime run with TIMESYNC): not available yet.
+check of the configured ``L_down + L_up``.  A realtime run with TIMESYNC
+(``quadfl fly --clock realtime``, or ``offboard run --timesync``; its
+``offboard_stats.json`` says ``log_clock: vehicle (TIMESYNC)``) needs no
+reconstruction: the ground stamped its log with measured times on the vehicle
+clock, so both directions' send and arrival times are measured.  A realtime
+run without TIMESYNC gets the reconstruction, and its uplink delays then also
+hold the ground's compute time and the loopback transfer.
 
 Matching: a packet is identified by its stream (``srcSystem, srcComponent``),
 ``msgid``, ``seq`` and payload; each stream is matched in send order, so
@@ -75,12 +78,11 @@ Matching: a packet is identified by its stream (``srcSystem, srcComponent``),
 next unmatched sent packet of the same identity, bounded by the receiver's
 time (the vehicle's delivery stamp; for the ground, the next pose time it
 received), which also pairs correctly across a gap of more than 256 lost
-packets.  (The payload matters today: the two nodes pack with ``msg.pack(mav)``,
-which, unlike ``MAVLink.send``, does not advance ``mav.seq``, so every packet of
-theirs carries ``seq`` 0; payloads stamped with a pose time still tell packets
-apart, and heartbeats, whose payloads repeat, are paired in order.)  A second
-copy of a packet already received is a duplicate (counted;
-the trace keeps the first arrival).  A sent packet never received is lost.
+packets.  (The nodes pack with ``mavlink_dialect.pack``, which advances
+``seq`` per stream; with it the payload tells apart packets 256 apart, and
+heartbeats, whose payloads repeat, are paired in order.)  A second copy of a
+packet already received is a duplicate (counted; the trace keeps the first
+arrival).  A sent packet never received is lost.
 Left out of the traces: the start-up handshake (``FL_HELLO`` and what the
 ground sent before the vehicle's hello), the vehicle's end-of-run
 ``HEARTBEAT`` (``MAV_STATE_POWEROFF``): both go straight to the socket, not
@@ -906,7 +908,8 @@ def _readme(run_dir: Path, x: _Extracted) -> str:
                      f"{x.down_latency_us + x.up_latency_us} us")
     for n in x.notes:
         lines.append(f"note: {n}")
-    lines.append("measured ground-side times need a realtime run with TIMESYNC: not available yet")
+    lines.append("measured ground-side times: fly in realtime with TIMESYNC (quadfl fly --clock realtime, "
+                 "or offboard run --timesync), whose ground logs them on the vehicle clock")
     return "\n".join(lines) + "\n"
 
 
