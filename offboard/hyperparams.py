@@ -1,6 +1,6 @@
 """Checks of the estimators' constructor arguments (ISSGPR, L1), in the
 scikit-learn manner: a bad hyper-parameter raises ValueError naming it. The
-scenario's YAML is validated before this, in mavlink_dialect/config.py; these
+scenario's YAML is validated before this, in configs/schema.py; these
 guard the classes used on their own (notebooks, tests, tools)."""
 from __future__ import annotations
 
