@@ -16,8 +16,6 @@ import threading
 import time
 from pathlib import Path
 
-import pytest
-
 from mavlink_dialect.tlog import read_tlog
 from tools.flight import fly
 from tools.procnet import udp_peer_alive
@@ -132,38 +130,3 @@ def test_udp_peer_alive_sees_a_socket_close():
     s.close()
     assert udp_peer_alive(addr) is False
     assert udp_peer_alive(("192.0.2.1", addr[1])) is None      # another host: cannot be seen
-
-
-def test_a_killed_ground_is_lost_at_once_not_after_the_watchdog(tmp_path):
-    """Lockstep with a 600 s watchdog: the ground SIGKILLed mid-flight is seen
-    gone (its socket closed) within the liveness period, and the vehicle
-    finishes in failsafe."""
-    import json
-    py = sys.executable
-    v = subprocess.Popen([py, "-m", "vehicle_sil.cli", "run", "--config", "hover", "--port", "0",
-                          "--out", str(tmp_path / "v.tlog"), "--duration", "20", "--speed", "2",
-                          "--set", "vehicle_process.watchdog_s=600", "--stats", str(tmp_path / "v.json")],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    port = int(v.stdout.readline().rsplit(":", 1)[1])
-    g = subprocess.Popen([py, "-m", "offboard.cli", "run", "--config", "hover", "--vehicle",
-                          f"udpout:127.0.0.1:{port}", "--out", str(tmp_path / "g.tlog")],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        for line in v.stderr:
-            if "mode FLY" in line:
-                g.kill()
-                g.wait(timeout=10)
-                t_kill = time.monotonic()
-            if "mode FAILSAFE" in line:
-                t_lost = time.monotonic()
-                assert "ground process gone" in line
-                break
-        v.communicate(timeout=60)
-    finally:
-        v.kill()
-        g.kill()
-    assert v.returncode == 0
-    assert t_lost - t_kill < 5.0                  # the liveness period (0.25 s), not the 600 s watchdog
-    stats = json.loads((tmp_path / "v.json").read_text())
-    assert stats["counters"]["watchdog_trips"] == 1
-    assert stats["sim_s"] == pytest.approx(20.0)

@@ -259,9 +259,11 @@ def test_any_horizontal_step_flies_straight(tmp_path):
 
 
 def test_ground_lost_in_lockstep_trips_the_watchdog(tmp_path):
-    """The ground killed mid-flight: past the wall-clock watchdog the vehicle
-    goes to failsafe, says so (STATUSTEXT, HEARTBEAT.custom_mode), and finishes."""
-    v, port = _start_vehicle(tmp_path, "--duration", "30", "--set", "vehicle_process.watchdog_s=0.5",
+    """The ground killed mid-flight: the vehicle sees its process gone (its
+    socket closed) at once, with a wall-clock watchdog of 600 s that cannot
+    be what fired, goes to failsafe, says so (STATUSTEXT,
+    HEARTBEAT.custom_mode), and finishes."""
+    v, port = _start_vehicle(tmp_path, "--duration", "30", "--set", "vehicle_process.watchdog_s=600",
                              "--stats", str(tmp_path / "v.json"))
     g = subprocess.Popen([PY, "-m", "offboard.cli", "run", "--config", "hover", "--vehicle",
                           f"udpout:127.0.0.1:{port}", "--out", str(tmp_path / "g.tlog")],
@@ -272,7 +274,7 @@ def test_ground_lost_in_lockstep_trips_the_watchdog(tmp_path):
                 g.kill()
                 g.wait(timeout=10)
             if "mode FAILSAFE" in line:
-                assert "watchdog" in line
+                assert "ground process gone (watchdog)" in line
                 break
         v.communicate(timeout=60)
     finally:

@@ -196,7 +196,8 @@ def bench_vehicle(timer: Timer) -> dict:
     from configs.schema import load_config
     from mavlink_dialect.tlog import TlogWriter
     from vehicle_sil.dynamics import make_plant
-    from vehicle_sil.law import ThrustState, fl_step, hover_state, law_params
+    from vehicle_sil.law import ThrustState, fl_step, law_params
+    from vehicle_sil.onboard import FailsafeGains, Onboard
     from vehicle_sil.sensors import NoiseBlock, perturb_quaternion, perturb_rotation
     from vehicle_sil.wind import make_disturbance
 
@@ -262,7 +263,7 @@ def bench_vehicle(timer: Timer) -> dict:
     pose_div = int(round(cfg.control.law_rate_hz / cfg.control.pose_rate_hz))
     res["pose_div"] = pose_div
 
-    # the whole tick, closed loop: steps 4 and 5 of VehicleNode._loop
+    # the whole tick, closed loop: steps 4 and 5 of VehicleNode._loop (the onboard stack, the plant)
     with tempfile.TemporaryDirectory(prefix="bench-tlog-") as tmp:
         for name in ("ideal", "rotors"):
             c = load_config("hover", {"plant": name})
@@ -272,17 +273,19 @@ def bench_vehicle(timer: Timer) -> dict:
                 dist = make_disturbance(c)
                 tlog = TlogWriter(Path(tmp) / f"{name}{int(with_log)}.tlog")
                 log = tlog.write
-                box = {"th": hover_state(g), "u_sat": None, "t": 0}
-                s0 = (0.0, 0.0, 0.0)
-                yr = (yaw_ref[0], 0.0, 0.0)
+                box = {"u_sat": None, "t": 0}
+                vp = c.vehicle_process
+                ob = Onboard(P, int(vp.command_hold_s * 1e6),
+                             FailsafeGains(vp.failsafe_speed_gain, vp.failsafe_accel_max, vp.failsafe_descent_rate),
+                             yaw_ref[0], (1.0, 0.0, 0.0, 0.0))     # HOLD: s_ff = 0 at the start heading
 
-                def tick(pl=pl, noise=noise, dist=dist, box=box, log=log, with_log=with_log, yr=yr):
+                def tick(pl=pl, noise=noise, dist=dist, box=box, log=log, with_log=with_log, control=ob.control):
                     nb = noise.next()
                     R_true = pl.R_wb
                     R_est = perturb_rotation(R_true, nb[3], nb[4], nb[5])
                     w_ = pl.omega_b
                     om = (w_[0] + nb[0], w_[1] + nb[1], w_[2] + nb[2])
-                    u_cmd, alpha_b, box["th"] = fl_step(box["th"], om, R_est, s0, yr, P, box["u_sat"])
+                    u_cmd, alpha_b = control(box["t"], R_est, om, None, pl, box["u_sat"])
                     t_us = box["t"]
                     pp = pl.p_w
                     vv = pl.v_w

@@ -4,7 +4,7 @@ Pure maths: no sockets, clocks or files. This runs on the 500 Hz hot path of a
 lockstep simulation, so the derivatives, the integrator and the mixer are
 written in plain float arithmetic on flat tuples (a numpy call on a 3-vector
 costs about 1 us, ``np.cross`` 19 us; a whole plant step here, mixer included,
-costs about 8 us (ideal) and 13 us (rotors); ``python -m vehicle_sil.dynamics``
+costs about 8 us (ideal) and 13 us (rotors); ``python -m tools.bench``
 measures it on this machine).
 
 Two plants share one interface (:class:`IdealPlant`, :class:`RotorPlant`) and
@@ -645,31 +645,3 @@ def make_plant(cfg):
     if cfg.plant == "rotors":
         return RotorPlant(cfg.vehicle, g, (x, y, z), yaw)
     raise ValueError(f"unknown plant '{cfg.plant}' (ideal | rotors)")
-
-
-# ------------------------------------------------------------- benchmark ---
-
-def _benchmark(n: int = 20000) -> dict:
-    """Mean wall time per ``step`` (us) of each plant, default configuration."""
-    import timeit
-    from dataclasses import replace
-
-    from configs.schema import load_config
-
-    cfg = load_config()
-    out = {}
-    for name, c in (("ideal (tau None)", cfg),
-                    ("ideal (tau 10)", replace(cfg, ideal=replace(cfg.ideal, tau=10.0))),
-                    ("rotors", replace(cfg, plant="rotors"))):
-        plant = make_plant(c)
-        alpha = (0.3, -0.2, 0.1)
-        f_ext = (0.01, 0.0, -0.02)
-        g = cfg.control.gravity
-        t = min(timeit.repeat(lambda: plant.step(0.002, g, alpha, f_ext), number=n, repeat=3))
-        out[name] = 1e6 * t / n
-    return out
-
-
-if __name__ == "__main__":
-    for name, us in _benchmark().items():
-        print(f"{name:18s} {us:6.1f} us per step")
