@@ -104,6 +104,30 @@ class LearnedDisturbance:
         return features_pv_yaw(p, v, psi) if self.yaw else features_pv(p, v)
 
     def observe(self, t, p_w, v_w, q_wb, u, u_dot, fresh=True, omega_b=None, psi_ddot=0.0) -> None:
+        """Train on the pair this pose completes, then predict at it.
+
+        The yaw rate in ``xi_dot`` (pv_yaw features) is the world z component
+        of the body rates, ``omega_wz = (R omega_b)_z``, not the exact heading
+        rate. With ZYX Euler angles (phi, theta, psi) and body rates (p, q, r)
+        the heading ``psi = atan2(R10, R00)`` has rate ``psi_dot = (q sin phi +
+        r cos phi) / cos theta``, and ``omega_wz = -p sin theta + (q sin phi +
+        r cos phi) cos theta = psi_dot - sin(theta) phi_dot`` exactly
+        (``phi_dot = p + tan(theta) (q sin phi + r cos phi)``). In a steady yaw
+        about the thrust axis (p = q = 0: hovering in a steady wind, the thrust
+        direction held while the body turns) that is ``psi_dot cos^2 theta``,
+        a relative error ``sin^2 theta <= sin^2(tilt)``, reached when the
+        vehicle leans along its own x axis; over a revolution ``omega_wz``
+        integrates to ``cos(tilt)`` of the heading's 2 pi. The yaw experiment
+        (r3_yaw, SIM_TRUTH of seeds 1-3) tilts by up to 40-44 deg during the
+        full-rate yaw (18-19 deg on average): a bound of sin^2(43.85 deg) =
+        0.48 (0.09 at 17.7 deg). Turbulence adds its own roll and pitch rates
+        to ``phi_dot``, so the flown error exceeds the steady bound at
+        instants: up to 39-79 % of psi_dot (95th percentile 26-30 %, mean
+        7.4-7.8 %; ``omega_wz`` 4-5 % low on average). It enters ``f_e_dot``
+        as ``(d f_e / d psi) (omega_wz - psi_dot)`` and ``f_e_ddot`` through
+        ``psi_dot^2`` and the jerk (tests/test_disturbance.py). ``psi_ddot``
+        is the caller's (the ground passes the reference's).
+        """
         R = _rot(q_wb)
         z = R[:, 2]
         psi = float(np.arctan2(R[1, 0], R[0, 0]))
