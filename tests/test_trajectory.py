@@ -376,5 +376,6 @@ def test_the_continuity_check_has_teeth(monkeypatch):
     for b, tau in ((traj.at, 0.0), (traj.at + traj.ramp, traj.ramp / 2)):
         jump = jumps(traj.sample, b)
         assert all(jump[n] <= 1e-5 for n in POS[:4]), jump
-        assert jump["s_w"] == pytest.approx(np.abs(A * w * np.cos(w * tau) * 60 / traj.ramp ** 3).max(), rel=1e-4)
+        want = np.abs(A * w * np.cos(w * tau) * 60 / traj.ramp ** 3).max()
+        assert jump["s_w"] == pytest.approx(want, rel=1e-4)
         assert jump["s_w"] > 10.0
