@@ -56,6 +56,25 @@ def _rot(q) -> np.ndarray:
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
+def heading_rate(R: np.ndarray, omega_b) -> float:
+    """The exact rate of the heading ``psi = atan2(R10, R00)``, rad/s, from the
+    attitude ``R`` (body to world) and the body rates: with ``R_dot = R
+    [omega_b]x``, ``R00_dot = R01 r - R02 q`` and ``R10_dot = R11 r - R12 q``,
+    so ``psi_dot = (R00 R10_dot - R10 R00_dot) / (R00^2 + R10^2)``; with ZYX
+    angles it is ``(q sin phi + r cos phi) / cos theta``. Where body x is
+    nearly vertical (``R00^2 + R10^2 < 1e-6``) the heading is undefined and the
+    world z rate ``(R omega_b)_z`` stands in."""
+    if omega_b is None:
+        return 0.0
+    _, wq, wr = float(omega_b[0]), float(omega_b[1]), float(omega_b[2])
+    r00, r01, r02 = float(R[0, 0]), float(R[0, 1]), float(R[0, 2])
+    r10, r11, r12 = float(R[1, 0]), float(R[1, 1]), float(R[1, 2])
+    h = r00 * r00 + r10 * r10
+    if h < 1e-6:
+        return float(R[2, 0] * omega_b[0] + R[2, 1] * wq + R[2, 2] * wr)
+    return (r00 * (r11 * wr - r12 * wq) - r10 * (r01 * wr - r02 * wq)) / h
+
+
 class LearnedDisturbance:
     """The paper's learned acceleration error model, fed one pose at a time.
 
@@ -106,27 +125,15 @@ class LearnedDisturbance:
     def observe(self, t, p_w, v_w, q_wb, u, u_dot, fresh=True, omega_b=None, psi_ddot=0.0) -> None:
         """Train on the pair this pose completes, then predict at it.
 
-        The yaw rate in ``xi_dot`` (pv_yaw features) is the world z component
-        of the body rates, ``omega_wz = (R omega_b)_z``, not the exact heading
-        rate. With ZYX Euler angles (phi, theta, psi) and body rates (p, q, r)
-        the heading ``psi = atan2(R10, R00)`` has rate ``psi_dot = (q sin phi +
-        r cos phi) / cos theta``, and ``omega_wz = -p sin theta + (q sin phi +
-        r cos phi) cos theta = psi_dot - sin(theta) phi_dot`` exactly
-        (``phi_dot = p + tan(theta) (q sin phi + r cos phi)``). In a steady yaw
-        about the thrust axis (p = q = 0: hovering in a steady wind, the thrust
-        direction held while the body turns) that is ``psi_dot cos^2 theta``,
-        a relative error ``sin^2 theta <= sin^2(tilt)``, reached when the
-        vehicle leans along its own x axis; over a revolution ``omega_wz``
-        integrates to ``cos(tilt)`` of the heading's 2 pi. The yaw experiment
-        (r3_yaw, SIM_TRUTH of seeds 1-3) tilts by up to 40-44 deg during the
-        full-rate yaw (18-19 deg on average): a bound of sin^2(43.85 deg) =
-        0.48 (0.09 at 17.7 deg). Turbulence adds its own roll and pitch rates
-        to ``phi_dot``, so the flown error exceeds the steady bound at
-        instants: up to 39-79 % of psi_dot (95th percentile 26-30 %, mean
-        7.4-7.8 %; ``omega_wz`` 4-5 % low on average). It enters ``f_e_dot``
-        as ``(d f_e / d psi) (omega_wz - psi_dot)`` and ``f_e_ddot`` through
-        ``psi_dot^2`` and the jerk (tests/test_disturbance.py). ``psi_ddot``
-        is the caller's (the ground passes the reference's).
+        The yaw rate in ``xi_dot`` (pv_yaw features) is the exact rate of the
+        heading ``psi = atan2(R10, R00)`` from the attitude and the body rates,
+        :func:`heading_rate`. (The world z component of the body rates,
+        ``(R omega_b)_z = psi_dot - sin(theta) phi_dot`` with ZYX angles, which
+        was used before, is ``psi_dot cos^2 theta`` in a steady yaw about the
+        thrust axis: 48 % low at the 44 deg the yaw experiment tilts to, and
+        39-79 % off at instants of its flights; tests/test_disturbance.py.)
+        ``psi_ddot`` is the caller's (the ground passes the reference's: the
+        pose carries no angular acceleration).
         """
         R = _rot(q_wb)
         z = R[:, 2]
@@ -158,7 +165,7 @@ class LearnedDisturbance:
         z0, z1, z2 = z
         z_dot = np.array([wy * z2 - wz * z1, wz * z0 - wx * z2, wx * z1 - wy * z0])   # omega_w x z
         a = u * z + self.g + f
-        psi_dot = float(wz)
+        psi_dot = heading_rate(R, omega_b) if self.yaw else 0.0
         if self.yaw:
             xd, _ = feature_rates_pv_yaw(v_w, a, _Z3, psi, psi_dot, 0.0)
         else:

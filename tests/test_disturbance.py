@@ -15,16 +15,14 @@ axis and heading ``psi``, and the body rates of that attitude (the rotation
 whose heading follows ``psi(t)``). The module sees what the ground sees:
 ``p, v, q, omega_b, u, u_dot`` and the reference's ``psi_ddot``.
 
-The module takes the world z rate ``(R omega_b)_z`` for ``psi_dot``. With
-the pv features that does not enter; with pv_yaw the exact check uses body
-rates whose world z component is the exact ``psi_dot`` (the chain rule
-itself), and two more tests measure what the approximation costs along the
-rigid body's own rates: the error is exactly ``-sin(theta) phi_dot``, and in
+The module forms the exact heading rate ``psi_dot`` from the attitude and
+the body rates (``disturbance.heading_rate``). With the pv features yaw does
+not enter; with pv_yaw the chain-rule check flies the rigid body's own rates,
+and two more tests show what the world z rate ``(R omega_b)_z``, which the
+module took before, would cost there: its error is exactly ``-sin(theta)
+phi_dot``, visible far above the tolerance along the yaw experiment, and in
 a steady yaw about the thrust axis at the yaw experiment's tilt its relative
-size is ``sin^2(theta) <= sin^2(tilt)``. These three pin the module's choice
-(behaviour must not change); a module that formed the exact yaw rate would
-pass the pv_yaw chain-rule check with ``rates="rigid"`` instead and fail the
-two that measure the approximation, by design.
+size is ``sin^2(theta) <= sin^2(tilt)`` = 0.48; the module's rate is exact.
 
 Finite-difference tolerances (central differences of ``f(t)``, steps
 ``h1 = 1e-4 s`` for ``f_dot`` and ``h2 = 5e-4 s`` for the second difference
@@ -40,7 +38,7 @@ import numpy as np
 import pytest
 
 from configs.schema import load_config
-from offboard.disturbance import LearnedDisturbance, _rot
+from offboard.disturbance import LearnedDisturbance, _rot, heading_rate
 from offboard.issgpr import features_pv, features_pv_yaw
 from offboard.trajectory import make_trajectory
 
@@ -284,15 +282,14 @@ def test_chain_rule_matches_finite_differences_along_the_flown_trajectory(case):
     yaw ramps and the 120 deg/s yaw), within the tolerances of the module
     docstring.
 
-    pv (the weave's features): the attitude's own body rates; yaw does not
-    enter the features, so the chain rule is exact. pv_yaw (the yaw
-    experiment's features, length scales 5 and 0.5): body rates whose world
-    z component is the exact psi_dot (the chain rule given an exact yaw rate;
-    the cost of the module's world z rate is the next test)."""
+    The attitude's own body rates. pv (the weave's features): yaw does not
+    enter the features. pv_yaw (the yaw experiment's features, length scales
+    5 and 0.5): the module's exact heading rate makes the chain rule exact
+    (the next test shows the world z rate would not)."""
     motion, traj, t_end = yaw_experiment_motion() if case.endswith("yaw experiment") else weave_motion()
     scenario = "r3_weave" if case.startswith("pv ") else "r3_yaw"
     field = wind_field if case.endswith("yaw experiment") else weave_field
-    rates = "rigid" if case.startswith("pv ") else "exact_yaw_rate"
+    rates = "rigid"
     ld, cfg = trained_learner(scenario, motion, t_end, field)
     assert ld.yaw == (scenario == "r3_yaw")
     g = np.array([0.0, 0.0, -cfg.control.gravity])
@@ -307,17 +304,16 @@ def test_chain_rule_matches_finite_differences_along_the_flown_trajectory(case):
     assert np.abs(fd1).max() > 1e4 * tol1 and np.abs(fd2).max() > 1e3 * tol2
 
 
-def test_along_the_rigid_body_rates_the_yaw_feature_rate_errs_by_the_world_z_rate_error():
+def test_the_world_z_rate_would_err_visibly_where_the_exact_heading_rate_does_not():
     """pv_yaw on the yaw experiment's trajectory (r3_yaw: hover, 120 deg/s,
     four turns) in a wind-like field that tilts the hover by 17-43 deg (as
-    measured in flight), with the attitude's own body rates. The module takes
-    ``psi_dot = (R omega_b)_z``, which is ``psi_dot - sin(theta) phi_dot``
-    (ZYX Euler angles), so its ``f_e_dot`` must be the finite-difference one
-    plus ``(d f_e / d psi) (-sin(theta) phi_dot)``, with ``d f_e / d psi`` and
-    ``phi_dot`` also by central differences (h = 1e-4 s; tolerance that of
-    ``f_dot`` plus 1e-6 of the correction, the product's two relative
-    difference errors). The correction is large here: this is the
-    approximation's cost, not round-off."""
+    measured in flight), with the attitude's own body rates. The world z rate
+    ``(R omega_b)_z`` is ``psi_dot - sin(theta) phi_dot`` (ZYX Euler angles), so
+    a module taking it would be off by ``(d f_e / d psi) (-sin(theta)
+    phi_dot)`` (``d f_e / d psi`` and ``phi_dot`` by central differences, h =
+    1e-4 s): that correction is far above the finite-difference tolerance
+    here, and the module's ``f_e_dot``, with the exact heading rate, is within
+    it."""
     motion, traj, t_end = yaw_experiment_motion()
     ld, cfg = trained_learner("r3_yaw", motion, t_end, wind_field)
     g = np.array([0.0, 0.0, -cfg.control.gravity])
@@ -338,21 +334,22 @@ def test_along_the_rigid_body_rates_the_yaw_feature_rate_errs_by_the_world_z_rat
         if abs(st["psi_dot"]) > 1.0:
             rel.append(abs(st["omega_w"][2] - st["psi_dot"]) / abs(st["psi_dot"]))
     corr, out = np.array(corr), np.array(out)
-    err = np.abs(out - fd1 - corr).max()
-    assert err <= tol1 + 1e-6 * np.abs(corr).max(), f"error {err:.3g}"
-    assert np.abs(corr).max() > 1e3 * tol1                  # the approximation is visible
+    err = np.abs(out - fd1).max()
+    assert err <= tol1, f"error {err:.3g} > tolerance {tol1:.3g}"
+    assert np.abs(corr).max() > 1e3 * tol1                  # the world z rate's error would be visible
     assert 40.0 < max(tilt) < 45.0 and min(tilt) < 20.0     # the flight's range of tilt
     assert max(rel) > 0.2       # the world z rate is off by up to 38 % of psi_dot here
 
 
 def test_world_z_rate_error_at_the_yaw_experiments_tilt():
-    """The bound stated in ``LearnedDisturbance.observe``, at the largest tilt
+    """Why the module forms the exact heading rate, at the largest tilt
     measured in the yaw experiment (43.85 deg): in a steady yaw about the
     thrust axis (body rates (0, 0, r), the thrust direction held while the
-    body turns: hover in a steady wind) the module's yaw rate is
+    body turns: hover in a steady wind) the world z rate is
     ``psi_dot cos^2(theta)``, relative error ``sin^2(theta) <= sin^2(tilt)``
     = 0.480, reached when the vehicle leans along its own x axis; over a
-    revolution it integrates to ``cos(tilt)`` of the heading's 2 pi.
+    revolution it integrates to ``cos(tilt)`` of the heading's 2 pi. The
+    module's own rate is the exact one.
 
     The module's yaw rate is read off its own output: with pv_yaw features
     ``f_e_dot = J_pv (v, a) + J_yaw (cos psi, -sin psi) psi_dot``, so
@@ -382,9 +379,11 @@ def test_world_z_rate_error_at_the_yaw_experiments_tilt():
         rate = float(np.linalg.lstsq(col[:, None], rest, rcond=None)[0][0])
         exact = exact_yaw_rate(phi, theta, omega_b)
         assert np.linalg.norm(col) > 0.5                       # the yaw rate is visible in f_e_dot
-        assert rate == pytest.approx(exact * math.cos(theta) ** 2, rel=1e-9)
-        rel.append(abs(rate - exact) / abs(exact))
-        module_rate.append(rate)
+        assert rate == pytest.approx(exact, rel=1e-9)          # the module's rate is exact
+        world_z = float((R @ omega_b)[2])
+        assert world_z == pytest.approx(exact * math.cos(theta) ** 2, rel=1e-9)
+        rel.append(abs(world_z - exact) / abs(exact))
+        module_rate.append(world_z)
         exact_rate.append(exact)
     bound = math.sin(alpha) ** 2
     assert max(rel) <= bound + 1e-12
@@ -423,6 +422,7 @@ def test_exact_yaw_rate_and_the_world_z_rate_identity():
         tol = 1e-12 * max(1.0, abs(psi_dot))
         assert (R0 @ w)[2] == pytest.approx(psi_dot - math.sin(theta) * phi_dot, abs=tol)
         assert heading_rate_functional(R0)(R0 @ w) == pytest.approx(psi_dot, abs=tol)
+        assert heading_rate(R0, w) == pytest.approx(psi_dot, abs=tol)          # the module's
 
 
 def test_the_chain_rule_check_has_teeth():
