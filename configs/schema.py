@@ -397,6 +397,10 @@ def _cross_checks(cfg: Config) -> None:
     dt_us = 1e6 / c.law_rate_hz
     if abs(dt_us - round(dt_us)) > 1e-9 or round(dt_us) % 4:
         raise ConfigError(f"config key 'control.law_rate_hz' = {c.law_rate_hz} must give a tick of a whole multiple of 4 us")
+    tr = cfg.trajectory
+    if tr.kind == "yaw_in_place" and tr.yaw_rate_deg_s == 0.0:
+        raise ConfigError("config key 'trajectory.yaw_rate_deg_s' must not be 0 for kind yaw_in_place "
+                          "(it turns 'turns' revolutions at this rate)")
     for i, f in enumerate(cfg.wind.fans):
         key = f"wind.fans[{i}].lateral_decay"
         if f.profile == "cone" and f.lateral_decay is None:

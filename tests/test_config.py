@@ -105,3 +105,8 @@ def test_every_default_has_a_comment():
     for full, key in leaves(data):
         line = next(l for l in lines if l.strip().startswith(key + ":"))
         assert "#" in line, f"{full} has no comment"
+
+
+def test_yaw_in_place_needs_a_yaw_rate():
+    with pytest.raises(ConfigError, match="trajectory.yaw_rate_deg_s"):
+        load_config("r3_yaw", {"trajectory": {"yaw_rate_deg_s": 0.0}})

@@ -370,3 +370,17 @@ def test_unserved_command_is_answered_unsupported(tmp_path):
     assert (a.target_system, a.target_component) == (md.GROUND_SYSID, md.GROUND_COMPID)
     stats = json.loads((tmp_path / "v.json").read_text())
     assert stats["counters"]["commands_unsupported"] == 1 and stats["rejected"]["unserved"] >= 1
+
+
+def test_timesync_ground_against_a_lockstep_vehicle_writes_its_stats(tmp_path):
+    """`offboard run --timesync --stats` against a lockstep vehicle (which does
+    not answer TIMESYNC): the flight completes and the stats say no round trip
+    was measured, rather than crashing on it."""
+    v, port = _start_vehicle(tmp_path, "--duration", "1")
+    g = subprocess.run([PY, "-m", "offboard.cli", "run", "--config", "hover", "--vehicle",
+                        f"udpout:127.0.0.1:{port}", "--out", str(tmp_path / "g.tlog"), "--timesync",
+                        "--stats", str(tmp_path / "g.json")], capture_output=True, text=True, timeout=120)
+    v.communicate(timeout=60)
+    assert g.returncode == 0 and v.returncode == 0, g.stderr
+    ts = json.loads((tmp_path / "g.json").read_text())["timesync"]
+    assert ts == {"offset_ns": None, "best_rtt_us": None, "samples": 0}
