@@ -8,6 +8,7 @@ import json
 import os
 import queue
 import select
+import shutil
 import signal
 import subprocess
 import sys
@@ -59,10 +60,11 @@ def _forward(stream, prefix_filter, sink, lines: list) -> None:
 
 def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | None = None,
         speed: float | None = None, gcs: str | None = None, quiet: bool = False,
-        plot: bool = True) -> dict:
-    """Fly one scenario with both processes; return the summary (also written)."""
+        plot: bool = True, overwrite: bool = False) -> dict:
+    """Fly one scenario with both processes; return the summary (also written).
+    ``out`` must be new or empty (:func:`prepare_out`): a run folder holds one run."""
     cfg = load_config(scenario, overrides)
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out(out, overwrite)
     cfg_path = out / "config.yaml"
     cfg_path.write_text(dump_yaml(cfg))
     env = dict(os.environ)
@@ -176,6 +178,42 @@ def print_summary(out: Path, s: dict) -> None:
           f"{', flight.png' if (out / 'flight.png').exists() else ''})")
 
 
+RUN_FILES = ("config.yaml", "summary.json", "vehicle.tlog", "offboard.tlog", "vehicle_stats.json",
+             "offboard_stats.json", "flight.png")
+
+
+def prepare_out(out: Path, overwrite: bool = False) -> None:
+    """Make ``out`` ready for one run: created if new; an empty folder is used
+    as it is; a non-empty one is refused (its files would mix with the new
+    run's), unless ``overwrite``, which empties it first, and only if it looks
+    like one of ours (it holds a run's or an experiment's files), so a
+    mistyped ``--out ~`` empties nothing."""
+    if out.exists() and not out.is_dir():
+        raise FlyError(f"--out {out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        if not overwrite:
+            raise FlyError(f"--out {out}: the folder is not empty (another run's files); "
+                           f"pick a new folder, or pass --overwrite to empty it first")
+        ours = any((out / f).exists() for f in RUN_FILES) or any(out.glob("*/config.yaml")) \
+            or any(out.glob("*/*/config.yaml"))
+        if not ours:
+            raise FlyError(f"--out {out}: --overwrite empties only a run or experiment folder, "
+                           f"and this one holds none of a run's files")
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+
 def default_out(name: str) -> Path:
+    """A new folder ``runs/<name>-<time>`` of its own, created exclusively: two
+    flights started in the same second get ``...-HHMMSS`` and ``...-HHMMSS-2``."""
     stem = Path(name).stem
-    return Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+    base = Path("runs") / f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
+    base.parent.mkdir(parents=True, exist_ok=True)
+    for k in range(1, 10000):
+        p = base if k == 1 else base.with_name(f"{base.name}-{k}")
+        try:
+            p.mkdir()
+            return p
+        except FileExistsError:
+            continue
+    raise FlyError(f"cannot make a new run folder beside {base}: 10000 already exist")

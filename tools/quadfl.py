@@ -15,7 +15,7 @@ from tools import experiments as ex
 from tools import experiments_r3 as r3
 from tools import logtools
 from tools.cli import add_link_options, link_overrides, parse_set, run_main
-from tools.flight import FlyError, default_out, fly, print_summary
+from tools.flight import FlyError, default_out, fly, prepare_out, print_summary
 
 
 def _r3(args, out: Path, over: dict) -> int:
@@ -63,7 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--seed", type=int)
     f.add_argument("--duration", type=float, help="s")
     f.add_argument("--speed", type=float, help="lockstep: cap at this many times real time")
-    f.add_argument("--out", type=Path, help="run folder (default runs/<scenario>-<time>)")
+    f.add_argument("--out", type=Path, help="run folder, new or empty (default: a new runs/<scenario>-<time>)")
+    f.add_argument("--overwrite", action="store_true", help="empty the --out folder first if it holds a run")
     f.add_argument("--gcs", help="also stream to a ground station: udpout:HOST:PORT")
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     f.add_argument("--quiet", action="store_true")
@@ -76,7 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "r2: ideal, rotors or both (default both)")
     e.add_argument("--tau", type=float, default=10.0, help="r2: thrust lag of the ideal plant, 1/s (default 10)")
     e.add_argument("--seed", type=int)
-    e.add_argument("--out", type=Path, help="output folder (default runs/<name>-<time>)")
+    e.add_argument("--out", type=Path, help="output folder, new or empty (default: a new runs/<name>-<time>)")
+    e.add_argument("--overwrite", action="store_true", help="empty the --out folder first if it holds runs")
     e.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     e.add_argument("--trials", type=int, default=3, help="r3: trials per strategy and seed (default 3)")
@@ -86,7 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="r3-sweep: sweep turbulence intensity (0-30 %%) or the L1 bandwidth")
     e.add_argument("--values", help="r3-sweep: the values, comma-separated")
     d = sub.add_parser("demo", help="fly the paper's R1 step with the defaults and show the result")
-    d.add_argument("--out", type=Path)
+    d.add_argument("--out", type=Path, help="run folder, new or empty (default: a new runs/demo-r1_step-<time>)")
+    d.add_argument("--overwrite", action="store_true", help="empty the --out folder first if it holds a run")
     d.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
     logtools.add_commands(sub)                       # log dump, plot, link-trace
     return ap
@@ -103,13 +106,16 @@ def main(argv=None) -> int:
         if args.speed is not None and not args.speed > 0:
             raise ConfigError(f"--speed must be > 0, got {args.speed}")
         out = args.out or default_out(args.scenario)
-        s = fly(args.scenario, out, args.clock, over, speed=args.speed, gcs=args.gcs, quiet=args.quiet)
+        s = fly(args.scenario, out, args.clock, over, speed=args.speed, gcs=args.gcs, quiet=args.quiet,
+                overwrite=args.overwrite)
         print_summary(out, s)
         return 0
     if args.cmd == "experiment":
         over = parse_set(args.set)
         if args.seed is not None:
             over["seed"] = args.seed
+        if args.out is not None:
+            prepare_out(args.out, args.overwrite)
         out = args.out or default_out(args.name)
         if args.name == "r1":
             if args.plant is not None:
@@ -137,7 +143,7 @@ def main(argv=None) -> int:
     if args.cmd == "demo":
         out = args.out or default_out("demo-r1_step")
         print("quadfl demo: the paper's R1 step, feedback linearization over MAVLink, lockstep SIL")
-        s = fly("r1_step", out, args.clock)
+        s = fly("r1_step", out, args.clock, overwrite=args.overwrite)
         print_summary(out, s)
         print(f"figure: {out / 'flight.png'}")
         return 0

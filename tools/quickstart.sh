@@ -24,7 +24,7 @@ pip_q() { "$VENV/bin/python" -m pip install --disable-pip-version-check -q -c co
 if [ "$what" = demo ]; then
   pip_q .
   mkdir -p runs
-  exec "$VENV/bin/quadfl" demo --out runs/demo
+  exec "$VENV/bin/quadfl" demo --out runs/demo --overwrite
 fi
 
 # tests: the package editable (the SIL tests start its console modules), pytest,
