@@ -16,6 +16,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--config", required=True, help="scenario YAML, by path or shipped name")
     r.add_argument("--vehicle", required=True, help="the vehicle's endpoint, udpout:HOST:PORT")
     r.add_argument("--out", required=True, help="telemetry log to write (.tlog)")
+    r.add_argument("--duration", type=float, help="s, overrides the scenario's duration (as vehicle-sil run "
+                   "takes it; the vehicle owns the clock and ends the flight)")
+    r.add_argument("--seed", type=int, help="overrides the scenario's seed (as vehicle-sil run takes it)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     r.add_argument("--stats", help="write run statistics (JSON) here")
     r.add_argument("--timesync", action="store_true",
@@ -31,7 +34,12 @@ def main(argv=None) -> int:
     if args.cmd == "replay":
         from offboard.replay import main_replay
         return main_replay(args.tlog, args.config)
-    cfg = load_config(args.config, parse_set(args.set))
+    over = parse_set(args.set)
+    if args.duration is not None:
+        over["duration"] = args.duration
+    if args.seed is not None:
+        over["seed"] = args.seed
+    cfg = load_config(args.config, over)
     from offboard.node import GroundNode, parse_udpout
     node = GroundNode(cfg, parse_udpout(args.vehicle), args.out, timesync=args.timesync, peer_alive=udp_peer_alive)
     try:

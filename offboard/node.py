@@ -201,6 +201,7 @@ class GroundNode:
         the hello timeout)."""
         timeout = self.cfg.ground.hello_timeout_s
         backstop = self.cfg.ground.peer_alive_backstop_s
+        self._say(f"waiting for the vehicle at udp {self.vehicle[0]}:{self.vehicle[1]} (hello every 0.5 s)")
         t0 = time.monotonic()
         next_send = 0.0
         next_check = t0 + timeout
@@ -226,6 +227,10 @@ class GroundNode:
                 self.tlog.write(0, msg.get_msgbuf())
                 if msg.get_type() == "FL_HELLO":
                     self._check_hello(msg)
+                    c = self.cfg
+                    self._say(f"connected to the vehicle at udp {self.vehicle[0]}:{self.vehicle[1]}: "
+                              f"{c.trajectory.kind} reference, controller {c.controller}, "
+                              f"compensation {c.compensation}")
                     return
 
     def _check_hello(self, msg) -> None:
@@ -237,12 +242,29 @@ class GroundNode:
                               f"from ours ({msg.config_hash:016x} vs {self.shared:016x}): start both with the same scenario")
 
     # ---------------------------------------------------------------- loop --
+    def _say(self, text: str) -> None:
+        if self.replayed is None:
+            print(f"offboard: {text}", file=sys.stderr, flush=True)
+
+    def closing_line(self) -> str:
+        """One line on how the flight went, from the ground's side."""
+        n = self.counts
+        rj = self.rx.rejects.total() + self.poses.rejected
+        learner = ""
+        dist = self.ctl.disturbance
+        if hasattr(dist, "model"):
+            learner = f", learner trained on {dist.trained} pairs"
+        gaps = f", {n['pose_gaps']} gaps in the poses" if n["pose_gaps"] else ""
+        return (f"done: answered {n['replies']} of {n['poses']} poses up to t = {self.last_t_us / 1e6:.2f} s"
+                f"{gaps}, refused {rj} packets{learner}")
+
     def run(self) -> int:
         try:
             self.handshake()
             gc.collect()
             gc.freeze()         # keep full collections off the dialect's objects (see vehicle_sil.node)
             self._loop()
+            self._say(self.closing_line())
             return 0
         except KeyboardInterrupt:
             print("offboard: interrupted; logs are complete", file=sys.stderr)

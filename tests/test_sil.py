@@ -1,5 +1,6 @@
 """The two processes flying together over UDP on 127.0.0.1, as a user runs them."""
 import json
+import re
 import signal
 import socket
 import subprocess
@@ -384,3 +385,19 @@ def test_timesync_ground_against_a_lockstep_vehicle_writes_its_stats(tmp_path):
     assert g.returncode == 0 and v.returncode == 0, g.stderr
     ts = json.loads((tmp_path / "g.json").read_text())["timesync"]
     assert ts == {"offset_ns": None, "best_rtt_us": None, "samples": 0}
+
+
+def test_offboard_by_hand_says_where_it_waits_when_connected_and_how_it_went(tmp_path):
+    """The ground started by hand (a second terminal) says where it waits, when
+    it is connected, and closes with one line; it takes --duration and --seed
+    as vehicle-sil run does."""
+    v, port = _start_vehicle(tmp_path, "--duration", "1", "--seed", "3")
+    g = subprocess.run([PY, "-m", "offboard.cli", "run", "--config", "hover", "--vehicle",
+                        f"udpout:127.0.0.1:{port}", "--out", str(tmp_path / "g.tlog"),
+                        "--duration", "1", "--seed", "3"], capture_output=True, text=True, timeout=120)
+    v.communicate(timeout=60)
+    assert g.returncode == 0 and v.returncode == 0, g.stderr
+    lines = g.stderr.splitlines()
+    assert lines[0] == f"offboard: waiting for the vehicle at udp 127.0.0.1:{port} (hello every 0.5 s)"
+    assert lines[1].startswith(f"offboard: connected to the vehicle at udp 127.0.0.1:{port}: hover reference")
+    assert re.match(r"offboard: done: answered 99 of 99 poses up to t = 0\.98 s, refused 0 packets$", lines[-1])
