@@ -121,10 +121,14 @@ def run_cli(args, timeout=60):
     return p.returncode, p.stdout, p.stderr
 
 
+PROGRESS = ("offboard: waiting for the vehicle at udp ",)      # said before any error, by design
+
+
 def assert_one_line_error(code, err, *words):
+    """One error line (besides the ground's 'waiting for' line), naming ``words``."""
     assert code != 0
     assert "Traceback" not in err
-    lines = [l for l in err.strip().splitlines() if l.strip()]
+    lines = [l for l in err.strip().splitlines() if l.strip() and not l.startswith(PROGRESS)]
     assert len(lines) == 1, err
     for w in words:
         assert w in lines[0], lines[0]
