@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import difflib
 import hashlib
 import json
 import math
@@ -257,6 +258,47 @@ def shipped_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 
 
+def scenario_description(name: str) -> str:
+    """A shipped scenario's one-line description: the first comment line of its YAML."""
+    try:
+        lines = (SCENARIO_DIR / f"{name}.yaml").read_text().splitlines()
+    except OSError:
+        return ""
+    for line in lines:
+        text = line.strip()
+        if text.startswith("#"):
+            return text.lstrip("#").strip()
+        if text:
+            break
+    return ""
+
+
+def _did_you_mean(word: str, candidates, prefix: str = "") -> str:
+    """`` (did you mean 'PREFIX+match'?)`` for the closest candidate, or ``""``."""
+    close = difflib.get_close_matches(word, [str(c) for c in candidates], n=1, cutoff=0.6)
+    return f" (did you mean '{prefix}{close[0]}'?)" if close else ""
+
+
+def _other_places(key: str, tree: Mapping, where: str = "") -> list[str]:
+    """Dotted keys of ``tree`` whose last part is ``key`` (a key given at the wrong depth)."""
+    out = []
+    for k, v in tree.items():
+        if k == key and where:
+            out.append(f"{where}{k}")
+        if isinstance(v, Mapping):
+            out += _other_places(key, v, f"{where}{k}.")
+    return out
+
+
+def _unknown_key(key: str, name: str, known, where: str, defaults: Mapping | None = None) -> ConfigError:
+    hint = _did_you_mean(name, known, where)
+    if not hint and defaults is not None:
+        places = _other_places(name, defaults)
+        if places:
+            hint = f" (did you mean {' or '.join(repr(p) for p in places[:3])}?)"
+    return ConfigError(f"unknown config key '{key}'{hint}")
+
+
 def resolve_scenario(name_or_path: str | Path) -> Path:
     """A scenario by path, or by the name of a shipped one (``r1_step``)."""
     p = Path(name_or_path)
@@ -266,21 +308,24 @@ def resolve_scenario(name_or_path: str | Path) -> Path:
         cand = SCENARIO_DIR / (p.stem + ".yaml")
         if cand.is_file():
             return cand
+    names = shipped_scenarios()
+    hint = _did_you_mean(p.stem, names) if p.parent == Path(".") else ""
     raise ConfigError(
-        f"unknown scenario '{name_or_path}': no such file, and not a shipped scenario "
-        f"({', '.join(shipped_scenarios())})")
+        f"unknown scenario '{name_or_path}'{hint}: no such file, and not a shipped scenario "
+        f"({', '.join(names)}; quadfl scenarios lists them)")
 
 
-def _merge(base: dict, over: Mapping, where: str) -> dict:
+def _merge(base: dict, over: Mapping, where: str, root: Mapping | None = None) -> dict:
+    root = base if root is None else root
     out = copy.deepcopy(base)
     for k, v in over.items():
         key = f"{where}{k}"
         if k not in base:
-            raise ConfigError(f"unknown config key '{key}'")
+            raise _unknown_key(key, str(k), base, where, root)
         if isinstance(base[k], dict):
             if not isinstance(v, Mapping):
                 raise ConfigError(f"config key '{key}' must be a mapping of keys")
-            out[k] = _merge(base[k], v, key + ".")
+            out[k] = _merge(base[k], v, key + ".", root)
         else:
             out[k] = copy.deepcopy(v)
     return out
@@ -299,7 +344,7 @@ def _convert(cls: type, data: Mapping, where: str) -> Any:
     names = {f.name for f in fields(cls)}
     for k in data:
         if k not in names:                 # sections are merged over the defaults first; list items are not
-            raise ConfigError(f"unknown config key '{where}{k}'")
+            raise _unknown_key(f"{where}{k}", str(k), sorted(names), where)
     kwargs = {}
     for f in fields(cls):
         key = f"{where}{f.name}"

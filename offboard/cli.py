@@ -1,16 +1,24 @@
 """``offboard``: the ground process's command line."""
 from __future__ import annotations
 
-import argparse
-import sys
+from tools.cli import quiet_interrupts  # cheap: first, so that a Ctrl-C during the imports below is one line
 
-from configs.schema import load_config
-from tools.cli import parse_set, run_main, write_stats
-from tools.procnet import udp_peer_alive
+if __name__ == "__main__":              # python -m offboard.cli (as quadfl fly starts it)
+    quiet_interrupts("offboard")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+
+from configs.schema import load_config  # noqa: E402
+from tools.cli import add_version, parse_set, run_main, write_stats  # noqa: E402
+from tools.procnet import udp_peer_alive  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="offboard", description="The offboard ground process.")
+    ap = argparse.ArgumentParser(prog="offboard", description="The offboard ground process: the reference "
+                                 "trajectory, s_ff and the disturbance model, answering one vehicle's poses "
+                                 "over UDP.")
+    add_version(ap)
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="fly a scenario's reference against one vehicle")
     r.add_argument("--config", required=True, help="scenario YAML, by path or shipped name")
@@ -41,10 +49,14 @@ def main(argv=None) -> int:
             write_stats(args.stats, node.stats(), "offboard")
 
 
-def entry() -> None:
+def _user_errors() -> tuple[type, ...]:
     from offboard.node import GroundError
     from offboard.replay import ReplayError
-    run_main("offboard", lambda: main(sys.argv[1:]), (GroundError, ReplayError))
+    return (GroundError, ReplayError)
+
+
+def entry() -> None:
+    run_main("offboard", lambda: main(sys.argv[1:]), _user_errors)
 
 
 if __name__ == "__main__":

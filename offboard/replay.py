@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 
 import mavlink_dialect as md
-from configs.recording import RecordingError, load_recording
+from configs.recording import GROUND_LOG, RecordingError, load_recording
 
 _FLIGHT = ("FL_SNAP_FF", "FL_DISTURBANCE", "FL_ATTITUDE_TARGET", "HEARTBEAT")
 
@@ -40,7 +40,7 @@ def _same(a, b) -> bool:
 
 def replay_ground(tlog: Path, config: Path | None = None) -> dict:
     from offboard.node import GroundNode
-    cfg, records = load_recording(tlog, config)
+    cfg, records = load_recording(tlog, config, expect=GROUND_LOG)
     if not records:
         raise ReplayError(f"{tlog}: no MAVLink records of our dialect (not a tlog, or another dialect)")
     downlink = [(t, m) for t, m in records if m.get_srcSystem() == md.VEHICLE_SYSID]

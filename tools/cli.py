@@ -1,31 +1,76 @@
 """What every command-line front end shares (``quadfl``, ``vehicle-sil``,
 ``offboard``): one clear line for a user's mistake, never a traceback (unless
-QUADFL_DEBUG is set), the exit codes, the UDP bind with its clear errors,
-``--set KEY=VALUE`` and the link-emulation options. Argparse and process
-plumbing only: no maths, nothing a flight's behaviour depends on."""
+QUADFL_DEBUG is set), the exit codes, Ctrl-C at any moment as one line,
+``--version``, the UDP bind with its clear errors, ``--set KEY=VALUE`` and the
+link-emulation options. Argparse and process plumbing only: no maths, nothing
+a flight's behaviour depends on.
+
+Importing this module is cheap (the standard library's already loaded parts
+only): the front ends import it first, to catch a Ctrl-C during their own
+imports (numpy, scipy, the dialect), which take a good part of a second."""
 from __future__ import annotations
 
 import errno
 import os
+import signal
 import sys
-import traceback
 from typing import Callable
 
-import yaml
-
-from configs.schema import ConfigError
-
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+_interrupt_said = False
 
 
-def run_main(prog: str, main: Callable[[], int], user_errors: tuple[type, ...] = ()) -> None:
-    """Call ``main`` and exit with its code; user errors become one line."""
+def _say_interrupted(prog: str) -> None:
+    global _interrupt_said
+    if not _interrupt_said:
+        _interrupt_said = True
+        try:
+            sys.stdout.flush()
+        except Exception:  # noqa: BLE001 - a signal may land inside a write; the line below matters more
+            pass
+        os.write(2, f"{prog}: interrupted\n".encode())
+
+
+def quiet_interrupts(prog: str) -> None:
+    """From now on a Ctrl-C (SIGINT) ends the process at once with the one line
+    ``PROG: interrupted`` and exit code 130: for the moments when nothing of
+    ours is open to clean up (the imports before ``main`` runs, the exit after
+    it), where Python's own KeyboardInterrupt would print a traceback."""
+    def handler(signum, frame):
+        _say_interrupted(prog)
+        os._exit(EXIT_INTERRUPTED)
+
     try:
-        code = main()
+        signal.signal(signal.SIGINT, handler)
+    except ValueError:          # not the main thread: signals are not ours to take
+        pass
+
+
+def run_main(prog: str, main: Callable[[], int],
+             user_errors: tuple[type, ...] | Callable[[], tuple[type, ...]] = ()) -> None:
+    """Call ``main`` and exit with its code; user errors become one line.
+
+    ``user_errors``: the exception classes that are a user's mistake, or a
+    function returning them (so that the modules defining them are imported
+    here, where a Ctrl-C during the import is one line too). While ``main``
+    runs, Ctrl-C raises KeyboardInterrupt as usual, so the code it interrupts
+    closes its logs; before and after, it ends the process at once."""
+    quiet_interrupts(prog)
+    known: tuple[type, ...] = ()
+    try:
+        try:
+            from configs.schema import ConfigError
+            known = (ConfigError, *(user_errors() if callable(user_errors) else user_errors))
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            code = main()
+        finally:
+            quiet_interrupts(prog)
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        code = 130
-    except (ConfigError, *user_errors) as e:
+        _say_interrupted(prog)
+        code = EXIT_INTERRUPTED
+    except known as e:
         print(f"{prog}: {e}", file=sys.stderr)
         code = EXIT_USAGE
     except OSError as e:
@@ -39,6 +84,7 @@ def run_main(prog: str, main: Callable[[], int], user_errors: tuple[type, ...] =
         raise
     except BaseException as e:  # noqa: BLE001 - the last line of defence before a user's terminal
         if os.environ.get("QUADFL_DEBUG"):
+            import traceback
             traceback.print_exc()
         print(f"{prog}: internal error: {type(e).__name__}: {e} (set QUADFL_DEBUG=1 for the traceback)",
               file=sys.stderr)
@@ -46,9 +92,36 @@ def run_main(prog: str, main: Callable[[], int], user_errors: tuple[type, ...] =
     sys.exit(code)
 
 
+def version_text(prog: str) -> str:
+    """``PROG VERSION (commit SHA)``: the installed distribution's version and the checkout's commit."""
+    from tools.provenance import commit, version
+
+    v = version("quadfl")
+    c = commit(short=True)
+    text = f"{prog} {v}" if v else f"{prog} (version unknown: the package is not installed)"
+    return text + (f" (commit {c})" if c else "")
+
+
+def add_version(ap) -> None:
+    """``--version``: print :func:`version_text` and exit (the commit is looked up only then)."""
+    import argparse
+
+    class _Version(argparse.Action):
+        def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+            super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+        def __call__(self, parser, namespace, values, option_string=None):
+            print(version_text(parser.prog.split()[0]))
+            parser.exit()
+
+    ap.add_argument("--version", action=_Version, help="print the version and the commit, and exit")
+
+
 def bind_udp(host: str, port: int, rcvbuf: int, prog: str):
     """A non-blocking UDP socket bound to ``host:port`` (0: a free port)."""
     import socket
+
+    from configs.schema import ConfigError
 
     if not 0 <= port < 65536:
         raise ConfigError(f"--port {port} is out of range 0-65535")
@@ -93,6 +166,10 @@ def peak_rss_kib() -> int:
 
 def parse_set(items: list[str]) -> dict:
     """``["control.k3=200", "plant=rotors"]`` -> nested mapping (values parsed as YAML)."""
+    import yaml
+
+    from configs.schema import ConfigError
+
     out: dict = {}
     for item in items:
         if "=" not in item:
@@ -118,14 +195,17 @@ def parse_set(items: list[str]) -> dict:
 
 def add_link_options(ap) -> None:
     g = ap.add_argument_group("link emulation (UP:DOWN sets the directions apart, one value both)")
-    g.add_argument("--uplink-latency-ms", type=float, metavar="MS")
-    g.add_argument("--downlink-latency-ms", type=float, metavar="MS")
-    g.add_argument("--jitter-ms", metavar="MS[:MS]")
-    g.add_argument("--loss", metavar="P[:P]", help="loss probability")
-    g.add_argument("--burst-len", metavar="N[:N]", help="mean loss burst length (Gilbert-Elliott)")
+    g.add_argument("--uplink-latency-ms", type=float, metavar="MS",
+                   help="fixed delay ground -> vehicle, ms (link.uplink_latency_ms)")
+    g.add_argument("--downlink-latency-ms", type=float, metavar="MS",
+                   help="fixed delay vehicle -> ground, ms (link.downlink_latency_ms)")
+    g.add_argument("--jitter-ms", metavar="MS[:MS]", help="ms, random part of the latency (distribution: link.uplink.jitter_dist, uniform)")
+    g.add_argument("--loss", metavar="P[:P]", help="loss probability, 0 to 0.99")
+    g.add_argument("--burst-len", metavar="N[:N]", help="packets: mean length of a loss burst (Gilbert-Elliott); unset, losses are independent")
     g.add_argument("--blackout", action="append", default=[], metavar="START:DURATION",
                    help="s: cut the uplink (repeatable)")
-    g.add_argument("--link-trace", metavar="CSV[:CSV]", help="per-packet delays and losses from a trace")
+    g.add_argument("--link-trace", metavar="CSV[:CSV]",
+                   help="per-packet delays and losses from a recorded trace (as quadfl link-trace writes); replaces jitter and loss")
     g.add_argument("--link-preset", metavar="NAME[:NAME]",
                    help="radio-2g4 | telemetry-57k6: sets only the radio's air rate, framing overhead and "
                         "queue limit (where not set); latency, jitter, loss, duplicates and corruption "
@@ -133,6 +213,8 @@ def add_link_options(ap) -> None:
 
 
 def _split(opt: str, raw: str, conv) -> tuple:
+    from configs.schema import ConfigError
+
     parts = raw.split(":")
     if len(parts) not in (1, 2) or not all(parts):
         raise ConfigError(f"--{opt} expects VALUE or UP:DOWN, got '{raw}'")
@@ -145,6 +227,8 @@ def _split(opt: str, raw: str, conv) -> tuple:
 
 def link_overrides(args) -> dict:
     """A nested override mapping from the link options of :func:`add_link_options`."""
+    from configs.schema import ConfigError
+
     up: dict = {}
     down: dict = {}
     link: dict = {}

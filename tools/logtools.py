@@ -372,13 +372,20 @@ def _stdout_gone() -> None:
         pass
 
 
-def main_dump(path: str | os.PathLike, json_lines: bool = False, types: Iterable[str] | None = None) -> int:
-    """``quadfl log dump``: print the lines to stdout, the counts and any problem to stderr."""
+def _err(prog: str | None, message: object) -> None:
+    """A problem on stderr, as ``PROG: message`` when the command's name is given."""
+    print(f"{prog}: {message}" if prog else message, file=sys.stderr)
+
+
+def main_dump(path: str | os.PathLike, json_lines: bool = False, types: Iterable[str] | None = None,
+              prog: str | None = None) -> int:
+    """``quadfl log dump``: print the lines to stdout, the counts and any problem to stderr
+    (a problem prefixed ``PROG:`` when ``prog`` is given)."""
     out, err = sys.stdout, sys.stderr
     try:
         d = dump(path, json_lines, types)
     except LogToolError as e:
-        print(e, file=err)
+        _err(prog, e)
         return e.exit_code
     code = 0
     problem = None
@@ -395,7 +402,7 @@ def main_dump(path: str | os.PathLike, json_lines: bool = False, types: Iterable
         return 0
     print(_stats_text(d), file=err)
     if problem is not None:
-        print(problem, file=err)
+        _err(prog, problem)
     return code
 
 
@@ -471,12 +478,13 @@ def plot(run_dir: str | os.PathLike, out_png: str | os.PathLike | None = None) -
     return out
 
 
-def main_plot(run_dir: str | os.PathLike, out_png: str | os.PathLike | None = None) -> int:
-    """``quadfl plot``: redraw and say where."""
+def main_plot(run_dir: str | os.PathLike, out_png: str | os.PathLike | None = None,
+              prog: str | None = None) -> int:
+    """``quadfl plot``: redraw and say where (a problem prefixed ``PROG:`` when given)."""
     try:
         out = plot(run_dir, out_png)
     except LogToolError as e:
-        print(e, file=sys.stderr)
+        _err(prog, e)
         return e.exit_code
     print(f"figure: {out}")
     return 0
@@ -913,12 +921,14 @@ def _readme(run_dir: Path, x: _Extracted) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main_link_trace(run_dir: str | os.PathLike, out_dir: str | os.PathLike | None = None) -> int:
-    """``quadfl link-trace``: write the traces and print one line per direction."""
+def main_link_trace(run_dir: str | os.PathLike, out_dir: str | os.PathLike | None = None,
+                    prog: str | None = None) -> int:
+    """``quadfl link-trace``: write the traces and print one line per direction (a problem
+    prefixed ``PROG:`` when given)."""
     try:
         up, down, out = write_trace(run_dir, out_dir)
     except LogToolError as e:
-        print(e, file=sys.stderr)
+        _err(prog, e)
         return e.exit_code
     print(f"{_summary(down)} -> {out / DOWNLINK_CSV}")
     print(f"{_summary(up)} -> {out / UPLINK_CSV}")
@@ -929,13 +939,15 @@ def main_link_trace(run_dir: str | os.PathLike, out_dir: str | os.PathLike | Non
 # ======================================================================== CLI
 
 def _dump_args(d: argparse.ArgumentParser) -> None:
-    d.add_argument("file", type=Path, metavar="FILE.tlog")
+    d.add_argument("file", type=Path, metavar="FILE.tlog", help="a telemetry log (RUN_DIR/vehicle.tlog, "
+                   "offboard.tlog, or any MAVLink 2 tlog)")
     d.add_argument("--json", action="store_true", help="one JSON object a line")
     d.add_argument("--types", metavar="A,B", help="only these message types (comma-separated)")
 
 
 def _run_dir_args(p: argparse.ArgumentParser, out_help: str, metavar: str) -> None:
-    p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run folder of quadfl fly (vehicle.tlog, "
+                   "offboard.tlog, config.yaml)")
     p.add_argument("--out", type=Path, metavar=metavar, help=out_help)
 
 
@@ -951,14 +963,15 @@ def add_commands(sub: Any) -> None:
                   "folder to write to (default RUN_DIR)", "DIR")
 
 
-def run_command(args: argparse.Namespace) -> int:
-    """Dispatch a namespace parsed with :func:`add_commands` (or :func:`build_parser`)."""
+def run_command(args: argparse.Namespace, prog: str | None = None) -> int:
+    """Dispatch a namespace parsed with :func:`add_commands` (or :func:`build_parser`);
+    ``prog`` prefixes the problems it prints (``quadfl``)."""
     if args.cmd in ("log", "dump"):
-        return main_dump(args.file, args.json, parse_types(args.types))
+        return main_dump(args.file, args.json, parse_types(args.types), prog=prog)
     if args.cmd == "plot":
-        return main_plot(args.run_dir, args.out)
+        return main_plot(args.run_dir, args.out, prog=prog)
     if args.cmd == "link-trace":
-        return main_link_trace(args.run_dir, args.out)
+        return main_link_trace(args.run_dir, args.out, prog=prog)
     return 2
 
 
@@ -973,7 +986,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return run_command(args)
+    return run_command(args, prog="logtools")
 
 
 if __name__ == "__main__":

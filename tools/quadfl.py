@@ -4,18 +4,31 @@ flies a scenario, stops both, and writes the run folder with its summary and
 figure; ``quadfl demo`` flies the R1 step with the defaults."""
 from __future__ import annotations
 
-import argparse
-import sys
-from pathlib import Path
+from tools.cli import quiet_interrupts  # cheap: first, so that a Ctrl-C during the imports below is one line
 
-import yaml
+if __name__ == "__main__":              # python -m tools.quadfl
+    quiet_interrupts("quadfl")
 
-from configs.schema import ConfigError, load_config, merge_overrides
-from tools import experiments as ex
-from tools import experiments_r3 as r3
-from tools import logtools
-from tools.cli import add_link_options, link_overrides, parse_set, run_main
-from tools.flight import FlyError, default_out, fly, print_summary
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import yaml  # noqa: E402
+
+from configs.schema import (ConfigError, load_config, merge_overrides, scenario_description,  # noqa: E402
+                            shipped_scenarios)
+from tools import experiments as ex  # noqa: E402
+from tools import experiments_r3 as r3  # noqa: E402
+from tools import logtools  # noqa: E402
+from tools.cli import add_link_options, add_version, link_overrides, parse_set, run_main  # noqa: E402
+from tools.flight import FlyError, default_out, fly, print_summary  # noqa: E402
+
+DESCRIPTION = ("quadfl: feedback-linearizing quadrotor control flown over a real MAVLink link. "
+               "'quadfl fly SCENARIO' starts the two processes (vehicle-sil run and offboard run) on free "
+               "UDP ports of 127.0.0.1, flies the scenario and writes a run folder with its summary and "
+               "figure; 'quadfl scenarios' lists the shipped scenarios; 'quadfl demo' flies the paper's "
+               "R1 step with the defaults.")
+CLOCK_HELP = "lockstep (default): simulated time, as fast as the CPU allows, reproducible; realtime: the wall clock"
 
 
 def _r3(args, out: Path, over: dict) -> int:
@@ -55,18 +68,20 @@ def _r3(args, out: Path, over: dict) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="quadfl", description=__doc__)
+    ap = argparse.ArgumentParser(prog="quadfl", description=DESCRIPTION)
+    add_version(ap)
     sub = ap.add_subparsers(dest="cmd", required=True)
     f = sub.add_parser("fly", help="fly a scenario with the two processes")
-    f.add_argument("scenario", help="scenario YAML, by path or shipped name (e.g. r1_step)")
-    f.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
-    f.add_argument("--seed", type=int)
-    f.add_argument("--duration", type=float, help="s")
+    f.add_argument("scenario", help="scenario YAML, by path or shipped name (quadfl scenarios lists them)")
+    f.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep", help=CLOCK_HELP)
+    f.add_argument("--seed", type=int, help="seed of every random process (noise, wind, link); overrides the "
+                   "scenario's")
+    f.add_argument("--duration", type=float, help="s, overrides the scenario's duration")
     f.add_argument("--speed", type=float, help="lockstep: cap at this many times real time")
     f.add_argument("--out", type=Path, help="run folder (default runs/<scenario>-<time>)")
     f.add_argument("--gcs", help="also stream to a ground station: udpout:HOST:PORT")
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
-    f.add_argument("--quiet", action="store_true")
+    f.add_argument("--quiet", action="store_true", help="print only the summary (not the processes' progress)")
     add_link_options(f)
     e = sub.add_parser("experiment", help="reproduce one of the paper's results (r1, r2, r3-weave, r3-yaw) or sweep")
     e.add_argument("name", help="r1 (position and yaw step, Fig. 2) | r2 (side steps and thrust delay, Fig. 3) "
@@ -75,9 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--plant", help="r1: ideal | rotors (default: the scenario's, ideal); "
                    "r2: ideal, rotors or both (default both)")
     e.add_argument("--tau", type=float, default=10.0, help="r2: thrust lag of the ideal plant, 1/s (default 10)")
-    e.add_argument("--seed", type=int)
+    e.add_argument("--seed", type=int, help="r1, r2, link-sweep: the flights' seed (r3: --seeds)")
     e.add_argument("--out", type=Path, help="output folder (default runs/<name>-<time>)")
-    e.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    e.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep", help=CLOCK_HELP)
     e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     e.add_argument("--trials", type=int, default=3, help="r3: trials per strategy and seed (default 3)")
     e.add_argument("--seeds", default="1,2", help="r3: seeds, comma-separated (default 1,2)")
@@ -86,10 +101,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="r3-sweep: sweep turbulence intensity (0-30 %%) or the L1 bandwidth")
     e.add_argument("--values", help="r3-sweep: the values, comma-separated")
     d = sub.add_parser("demo", help="fly the paper's R1 step with the defaults and show the result")
-    d.add_argument("--out", type=Path)
-    d.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    d.add_argument("--out", type=Path, help="run folder (default runs/demo-r1_step-<time>)")
+    d.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep", help=CLOCK_HELP)
+    sub.add_parser("scenarios", help="list the shipped scenarios, one a line, with what each flies")
     logtools.add_commands(sub)                       # log dump, plot, link-trace
     return ap
+
+
+def print_scenarios() -> None:
+    names = shipped_scenarios()
+    width = max(len(n) for n in names)
+    for name in names:
+        print(f"{name:<{width}}  {scenario_description(name)}")
 
 
 def main(argv=None) -> int:
@@ -141,8 +164,11 @@ def main(argv=None) -> int:
         print_summary(out, s)
         print(f"figure: {out / 'flight.png'}")
         return 0
+    if args.cmd == "scenarios":
+        print_scenarios()
+        return 0
     if args.cmd in ("log", "plot", "link-trace"):
-        return logtools.run_command(args)
+        return logtools.run_command(args, prog="quadfl")
     return 2
 
 

@@ -24,13 +24,20 @@ pip_q() { "$VENV/bin/python" -m pip install --disable-pip-version-check -q -c co
 if [ "$what" = demo ]; then
   pip_q .
   mkdir -p runs
-  exec "$VENV/bin/quadfl" demo --out runs/demo
+  "$VENV/bin/quadfl" demo --out runs/demo
+  echo
+  echo "quickstart: installed into $VENV; to use quadfl, vehicle-sil and offboard in this shell: . $VENV/bin/activate"
+  exit 0
 fi
 
 # tests: the package editable (the SIL tests start its console modules), pytest,
 # and MAVProxy for the interop test. MAVProxy's full dependency set pulls in vtk
-# and opencv (~220 MB); what the test needs is MAVProxy itself plus these three.
-pip_q -e '.[test]'
+# and opencv (~220 MB); what the test needs is MAVProxy itself plus the three
+# below. MAVProxy goes in last, --no-deps: pip's check after an install runs
+# only when it resolves dependencies, over what depends on the packages it
+# installed, so pyserial installed after MAVProxy made it print MAVProxy's
+# left-out requirements as an ERROR that looked like a failed install.
+pip_q -e '.[test]' pyserial pynmeagps defusedxml
 pip_q --no-deps MAVProxy
-pip_q pyserial pynmeagps defusedxml
+echo "quickstart: MAVProxy is installed without its map and GUI dependencies (opencv, vtk, wxPython): the interop test does not use them"
 exec "$VENV/bin/python" -m pytest -q

@@ -1,12 +1,18 @@
 """``vehicle-sil``: the vehicle process's command line."""
 from __future__ import annotations
 
-import argparse
-import sys
+from tools.cli import quiet_interrupts  # cheap: first, so that a Ctrl-C during the imports below is one line
 
-from configs.schema import ConfigError, load_config, merge_overrides
-from tools.cli import add_link_options, bind_udp, link_overrides, parse_set, run_main, write_stats
-from tools.procnet import udp_peer_alive
+if __name__ == "__main__":              # python -m vehicle_sil.cli (as quadfl fly starts it)
+    quiet_interrupts("vehicle-sil")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+
+from configs.schema import ConfigError, load_config, merge_overrides  # noqa: E402
+from tools.cli import (add_link_options, add_version, bind_udp, link_overrides, parse_set,  # noqa: E402
+                       run_main, write_stats)
+from tools.procnet import udp_peer_alive  # noqa: E402
 
 
 def _gcs(spec: str | None):
@@ -19,7 +25,10 @@ def _gcs(spec: str | None):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="vehicle-sil", description="The SIL vehicle process.")
+    ap = argparse.ArgumentParser(prog="vehicle-sil", description="The SIL vehicle process: the onboard law, "
+                                 "the plant and the emulated link, serving one ground process (offboard run) "
+                                 "over UDP.")
+    add_version(ap)
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="fly a scenario, serving one ground process over UDP")
     r.add_argument("--config", required=True, help="scenario YAML, by path or shipped name")
@@ -28,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help="telemetry log to write (.tlog)")
     r.add_argument("--duration", type=float, help="s, overrides the scenario's duration")
     r.add_argument("--seed", type=int, help="overrides the scenario's seed")
-    r.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep")
+    r.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep (default): simulated time, waits for each answer; realtime: the wall clock")
     r.add_argument("--speed", type=float, help="lockstep: cap at this many times real time")
     r.add_argument("--gcs", help="ground-station endpoint, udpout:HOST:PORT (MAVProxy, QGroundControl)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
@@ -73,10 +83,14 @@ def main(argv=None) -> int:
             write_stats(args.stats, node.stats(), "vehicle-sil")
 
 
-def entry() -> None:
+def _user_errors() -> tuple[type, ...]:
     from vehicle_sil.node import VehicleError
     from vehicle_sil.replay import ReplayError
-    run_main("vehicle-sil", lambda: main(sys.argv[1:]), (VehicleError, ReplayError))
+    return (VehicleError, ReplayError)
+
+
+def entry() -> None:
+    run_main("vehicle-sil", lambda: main(sys.argv[1:]), _user_errors)
 
 
 if __name__ == "__main__":

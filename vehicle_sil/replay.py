@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 
 import mavlink_dialect as md
-from configs.recording import RecordingError, load_recording
+from configs.recording import VEHICLE_LOG, RecordingError, load_recording
 from mavlink_dialect.tlog import read_tlog
 
 
@@ -39,7 +39,7 @@ class _NullSocket:
 
 def replay_vehicle(tlog: Path, config: Path | None = None, out: Path | None = None) -> dict:
     from vehicle_sil.node import VehicleNode
-    cfg, records = load_recording(tlog, config)
+    cfg, records = load_recording(tlog, config, expect=VEHICLE_LOG)
     truth = [m.get_msgbuf() for _, m in records if m.get_type() == "SIM_TRUTH"]
     if not truth:
         raise ReplayError(f"{tlog}: no SIM_TRUTH records (not a vehicle log of this project, or another dialect)")

@@ -1,6 +1,7 @@
-# The paper's R2 flight (Fig. 3): ten 3 m sideways steps, y = 0, 3, 0, 3, ...,
-# each held 4 s, on the idealised plant with a thrust lag of tau = 10 1/s.
-# `quadfl experiment r2` flies it with tau_u = null, 5, 10 and 20.
+# The paper's R2 flight (Fig. 3): ten 3 m sideways steps with a thrust lag.
+# Ten 3 m sideways steps, y = 0, 3, 0, 3, ..., each held 4 s, on the idealised
+# plant with a thrust lag of tau = 10 1/s. `quadfl experiment r2` flies it with
+# tau_u = null, 5, 10 and 20.
 duration: 41.5
 plant: ideal
 controller: fl

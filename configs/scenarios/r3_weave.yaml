@@ -1,7 +1,8 @@
-# The paper's R3 weave (Fig. 6-8): the 3D weave through the fan wind field with
-# the cardboard plate, entered smoothly from hover at the centre; the rotor
-# plant with a thrust coefficient a few percent off. `quadfl experiment
-# r3-weave` flies it per strategy, three trials of three circuits.
+# The paper's R3 weave (Figs. 6-8): a 3D weave through the fans' wind, rotor plant.
+# The 3D weave through the fan wind field with the cardboard plate, entered
+# smoothly from hover at the centre; the rotor plant with a thrust coefficient
+# a few percent off. `quadfl experiment r3-weave` flies it per strategy, three
+# trials of three circuits.
 duration: 19.0                # s: 1 s hover, 2 s entry, 3 circuits of 5.24 s
 plant: rotors
 strategy: fl+issgpr

@@ -1,6 +1,7 @@
-# The paper's R3 yaw in place (Fig. 4, 9): hover at the centre of the fan wind
-# field with the cardboard plate while yawing at 120 deg/s for 4 revolutions;
-# features (p, v, sin psi, cos psi) with length scales 5.0 and 0.5.
+# The paper's R3 yaw in place (Figs. 4, 9): 4 turns at 120 deg/s in the fans' wind.
+# Hover at the centre of the fan wind field with the cardboard plate while
+# yawing at 120 deg/s for 4 revolutions; features (p, v, sin psi, cos psi) with
+# length scales 5.0 and 0.5.
 duration: 15.0                # s: 1 s hover, 1 s ramp up, 11 s at 120 deg/s, 1 s ramp down, 1 s hover
                               # (four turns: each ramp adds half its length at full rate)
 plant: rotors

@@ -1,5 +1,6 @@
-# Hover at the centre of the fan wind field (steady: no turbulence), with the
-# L1 estimate compensating the push: the link sweep's second flight.
+# Hover in the fans' steady wind with the L1 estimate: the link sweep's second flight.
+# At the centre of the fan wind field (no turbulence), the L1 estimate
+# compensating the push.
 duration: 8.0
 plant: ideal
 strategy: fl+l1

@@ -1,0 +1,26 @@
+"""The console scripts of pyproject.toml (``quadfl``, ``vehicle-sil``,
+``offboard``). Each takes over Ctrl-C before it imports its front end, whose
+imports (numpy, scipy, matplotlib, the generated dialect) take a good part of
+a second: a Ctrl-C during them ends the process with one line, not a
+traceback. ``python -m`` of a front end does the same at the top of its module."""
+from __future__ import annotations
+
+from tools.cli import quiet_interrupts
+
+
+def quadfl() -> None:
+    quiet_interrupts("quadfl")
+    from tools.quadfl import entry
+    entry()
+
+
+def vehicle_sil() -> None:
+    quiet_interrupts("vehicle-sil")
+    from vehicle_sil.cli import entry
+    entry()
+
+
+def offboard() -> None:
+    quiet_interrupts("offboard")
+    from offboard.cli import entry
+    entry()
