@@ -69,6 +69,32 @@ def test_bad_values_name_the_key(over, words):
         assert w in msg
 
 
+@pytest.mark.parametrize("over, message", [
+    ({"trajectory": {"targt": [0, 0, 0, 0]}},
+     "unknown config key 'trajectory.targt' (did you mean 'trajectory.target'?)"),
+    ({"contrl": {"k3": 1}}, "unknown config key 'contrl' (did you mean 'control'?)"),
+    ({"link": {"uplink": {"los": 0.1}}}, "unknown config key 'link.uplink.los' (did you mean 'link.uplink.loss'?)"),
+    # the right name at the wrong depth
+    ({"tau_u": 25}, "unknown config key 'tau_u' (did you mean 'control.tau_u'?)"),
+    # list items are checked against their dataclass
+    ({"wind": {"fans": [{"positon": [0, 0, 0]}]}},
+     "unknown config key 'wind.fans[0].positon' (did you mean 'wind.fans[0].position'?)"),
+    # nothing close: no guess
+    ({"xyzzy": 1}, "unknown config key 'xyzzy'"),
+])
+def test_a_misspelled_key_gets_the_closest_real_one(over, message):
+    with pytest.raises(ConfigError) as e:
+        load_config("hover", over)
+    assert str(e.value) == message
+
+
+def test_a_misspelled_scenario_gets_the_closest_shipped_one():
+    with pytest.raises(ConfigError) as e:
+        load_config("r1step")
+    assert "unknown scenario 'r1step' (did you mean 'r1_step'?)" in str(e.value)
+    assert "quadfl scenarios" in str(e.value)
+
+
 def test_unknown_scenario_lists_the_shipped_ones():
     with pytest.raises(ConfigError) as e:
         load_config("r9_flip")

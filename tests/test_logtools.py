@@ -196,7 +196,7 @@ def test_dump_cli_subprocess(tmp_path):
         p = subprocess.run([PY, "-m", "tools.logtools", "dump", str(path)], capture_output=True, text=True,
                            timeout=60, cwd=tmp_path)
         assert p.returncode == 2 and p.stdout == ""
-        assert p.stderr.splitlines()[-1] == f"{path}: {lt.NO_RECORDS}"
+        assert p.stderr.splitlines()[-1] == f"logtools: {path}: {lt.NO_RECORDS}"
         assert "Traceback" not in p.stderr
 
 
@@ -230,6 +230,18 @@ def test_plot_without_logs(tmp_path, capsys):
     assert lt.main_plot(tmp_path) == 2
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and lt.NO_RECORDS in err[0]
+
+
+def test_quadfl_log_tools_errors_carry_the_prefix(tmp_path):
+    """quadfl plot, link-trace and log dump print their problems as quadfl: ..., as every command does."""
+    for args, words in ((["plot", str(tmp_path / "missing")], "no such run folder"),
+                        (["link-trace", str(tmp_path)], "not a run folder"),
+                        (["log", "dump", str(tmp_path / "x.tlog")], "x.tlog")):
+        p = subprocess.run([PY, "-m", "tools.quadfl", *args], capture_output=True, text=True, timeout=60,
+                           cwd=tmp_path)
+        lines = p.stderr.splitlines()
+        assert p.returncode == 2 and len(lines) == 1, p.stderr
+        assert lines[0].startswith("quadfl: ") and words in lines[0], lines[0]
 
 
 # ----------------------------------------------------------- link trace --

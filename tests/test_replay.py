@@ -56,3 +56,33 @@ def test_replay_of_bad_logs_is_one_line(cli, lossy_run, tmp_path):
         assert len([l for l in p.stderr.splitlines() if l.startswith(("offboard:", "vehicle-sil:"))]) == 1
     p = run("-m", cli, "replay", str(cut), "--config", str(tmp_path / "config.yaml"))
     assert "Traceback" not in p.stderr and p.returncode in (0, 1)
+
+
+@pytest.mark.parametrize("cli, prog, given, right, other", [
+    ("offboard.cli", "offboard", "vehicle.tlog", "offboard.tlog", "vehicle-sil replay"),
+    ("vehicle_sil.cli", "vehicle-sil", "offboard.tlog", "vehicle.tlog", "offboard replay"),
+])
+def test_replay_of_the_other_processs_log_says_which_to_give(cli, prog, given, right, other, lossy_run):
+    """Not a list of differences (offboard replay of vehicle.tlog reported 1111 of them): one line
+    naming the log it was given, the one it takes and the command for this one."""
+    p = run("-m", cli, "replay", str(lossy_run / given))
+    assert p.returncode == 2 and p.stdout == "", p.stdout
+    lines = p.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"{prog}: {lossy_run / given} is the "), p.stderr
+    assert f"takes {lossy_run / right}" in lines[0] and f"replay this one with {other}" in lines[0]
+
+
+@pytest.mark.parametrize("cli, prog, name", [("offboard.cli", "offboard", "offboard.tlog"),
+                                             ("vehicle_sil.cli", "vehicle-sil", "vehicle.tlog")])
+def test_replay_without_a_config_says_how_to_give_one(cli, prog, name, lossy_run, tmp_path):
+    (tmp_path / name).write_bytes((lossy_run / name).read_bytes())
+    p = run("-m", cli, "replay", str(tmp_path / name))
+    assert p.returncode == 2
+    assert p.stderr.splitlines() == [f"{prog}: replay needs the run's configuration: no config.yaml beside "
+                                     f"{tmp_path / name} (give the one it was flown with: --config PATH)"]
+    p = run("-m", cli, "replay", str(tmp_path / name), "--config", str(tmp_path / "nope.yaml"))
+    assert p.returncode == 2
+    assert p.stderr.splitlines() == [f"{prog}: --config {tmp_path / 'nope.yaml'}: no such file (the run's "
+                                     f"config.yaml, or a shipped scenario's name)"]
+    p = run("-m", cli, "replay", str(tmp_path / name), "--config", str(lossy_run / "config.yaml"))
+    assert p.returncode == 0, p.stdout + p.stderr

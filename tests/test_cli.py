@@ -1,0 +1,224 @@
+"""What a new user types and sees: help on every flag without markup,
+``--version`` on every command, ``quadfl scenarios``, the commands' error
+prefixes, and Ctrl-C at any moment as one line (tools/cli.py, tools/launch.py,
+the three front ends)."""
+import argparse
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from configs.schema import scenario_description, shipped_scenarios
+from tools.provenance import version
+
+PY = sys.executable
+REPO = Path(__file__).resolve().parents[1]
+PROGS = {"quadfl": "tools.quadfl", "vehicle-sil": "vehicle_sil.cli", "offboard": "offboard.cli"}
+LAUNCHER = {"quadfl": "quadfl", "vehicle-sil": "vehicle_sil", "offboard": "offboard"}
+
+
+def parsers():
+    from offboard.cli import build_parser as offboard_parser
+    from tools.quadfl import build_parser as quadfl_parser
+    from vehicle_sil.cli import build_parser as vehicle_parser
+    return {"quadfl": quadfl_parser(), "vehicle-sil": vehicle_parser(), "offboard": offboard_parser()}
+
+
+def walk(parser: argparse.ArgumentParser):
+    """``parser`` and every subcommand's parser under it, depth first."""
+    yield parser
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for sub in a.choices.values():
+                yield from walk(sub)
+
+
+def run(*args, timeout=60, **kw):
+    return subprocess.run([PY, *args], capture_output=True, text=True, timeout=timeout, cwd=kw.pop("cwd", REPO),
+                          **kw)
+
+
+# ------------------------------------------------------------------ help --
+
+def test_every_flag_of_every_command_has_help():
+    missing = []
+    for prog, top in parsers().items():
+        for p in walk(top):
+            for a in p._actions:
+                if isinstance(a, (argparse._HelpAction, argparse._SubParsersAction)):
+                    continue
+                if not (a.help and a.help.strip()) or a.help == argparse.SUPPRESS:
+                    missing.append(f"{p.prog} {'/'.join(a.option_strings) or a.dest}")
+    assert not missing, f"no help text: {missing}"
+
+
+def test_help_is_plain_text():
+    for prog, top in parsers().items():
+        for p in walk(top):
+            text = p.format_help()
+            for mark in ("``", ":func:", ":class:", ":mod:", ":data:"):
+                assert mark not in text, f"{p.prog} --help shows markup {mark!r}"
+    p = run("-m", "tools.quadfl", "--help")
+    assert p.returncode == 0 and "quadfl fly SCENARIO" in p.stdout and "scenarios" in p.stdout
+
+
+# --------------------------------------------------------------- version --
+
+@pytest.mark.parametrize("prog", sorted(PROGS))
+def test_version_on_every_command(prog):
+    p = run("-m", PROGS[prog], "--version")
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    assert len(lines) == 1, p.stdout
+    v = version("quadfl")
+    expected = re.escape(f"{prog} {v}") if v else re.escape(prog) + r" \(version unknown[^)]*\)"
+    assert re.fullmatch(expected + r"( \(commit [0-9a-f]{7,40}(\+dirty)?\))?", lines[0]), lines[0]
+    if (REPO / ".git").exists():
+        assert "(commit " in lines[0]
+
+
+# ------------------------------------------------------------- scenarios --
+
+def test_quadfl_scenarios_lists_each_shipped_scenario_with_its_description():
+    p = run("-m", "tools.quadfl", "scenarios")
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    names = shipped_scenarios()
+    assert [l.split()[0] for l in lines] == names
+    for name, line in zip(names, lines):
+        desc = scenario_description(name)
+        assert desc and line.endswith(desc), (name, line)
+        # the first comment line is a description on its own: a sentence that fits a terminal line
+        assert desc.endswith(".") and len(line) <= 100, line
+
+
+def test_scenario_description_is_the_first_comment_line(tmp_path, monkeypatch):
+    import configs.schema as schema
+    (tmp_path / "x.yaml").write_text("\n# First line.\n# second\nduration: 1\n")
+    (tmp_path / "y.yaml").write_text("duration: 1  # not a header\n")
+    monkeypatch.setattr(schema, "SCENARIO_DIR", tmp_path)
+    assert schema.scenario_description("x") == "First line."
+    assert schema.scenario_description("y") == ""
+
+
+# ---------------------------------------------------------------- errors --
+
+def one_line(p, prog):
+    lines = p.stderr.splitlines()
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert len(lines) == 1 and lines[0].startswith(f"{prog}: "), p.stderr
+    assert "Traceback" not in p.stderr
+    return lines[0]
+
+
+def test_every_front_end_error_carries_its_prefix(tmp_path):
+    missing = tmp_path / "missing"          # (quadfl plot, link-trace, log dump: tests/test_logtools.py)
+    assert "did you mean 'r1_step'" in one_line(run("-m", "tools.quadfl", "fly", "r1step"), "quadfl")
+    line = one_line(run("-m", "tools.quadfl", "fly", "r1_step", "--set", "trajectory.targt=1"), "quadfl")
+    assert line == "quadfl: unknown config key 'trajectory.targt' (did you mean 'trajectory.target'?)"
+    one_line(run("-m", "vehicle_sil.cli", "run", "--config", "r1stp", "--port", "0", "--out",
+                 str(tmp_path / "v.tlog")), "vehicle-sil")
+    one_line(run("-m", "offboard.cli", "run", "--config", "r1stp", "--vehicle", "udpout:127.0.0.1:9",
+                 "--out", str(tmp_path / "g.tlog")), "offboard")
+    one_line(run("-m", "offboard.cli", "replay", str(missing / "offboard.tlog")), "offboard")
+    one_line(run("-m", "vehicle_sil.cli", "replay", str(missing / "vehicle.tlog")), "vehicle-sil")
+
+
+# ---------------------------------------------------------------- Ctrl-C --
+# A terminal's Ctrl-C sends SIGINT to the whole foreground process group: each
+# command is started in its own group and the group is signalled, at moments
+# that fall in the interpreter's start, the imports (numpy, scipy, the
+# dialect), the set-up and the run.
+
+DELAYS = (0.0, 0.05, 0.15, 0.3, 0.6)
+
+
+def commands(tmp: Path) -> dict:
+    return {
+        "quadfl": ["fly", "r1_step", "--duration", "2", "--out", str(tmp / "run")],
+        "vehicle-sil": ["run", "--config", "r1_step", "--port", "0", "--out", str(tmp / "v.tlog")],
+        "offboard": ["run", "--config", "r1_step", "--vehicle", "udpout:127.0.0.1:9", "--out", str(tmp / "g.tlog")],
+    }
+
+
+def interrupt(argv, delay, wait_for: str | None = None):
+    p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
+                         start_new_session=True)
+    try:
+        if wait_for is not None:
+            line = p.stdout.readline()
+            assert wait_for in line, line
+        time.sleep(delay)
+        os.killpg(p.pid, signal.SIGINT)
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    return p.returncode, err
+
+
+def in_interpreter_start(err: str) -> bool:
+    """The interpreter's own start-up was interrupted (its encodings or site
+    import, the first ~30 ms): it prints its own traceback before any code of a
+    program runs, none of whose frames is ours. No program can catch that."""
+    frames = re.findall(r'File "([^"]+)"', err)
+    return ("Fatal Python error: init" in err or "<frozen site>" in frames) and \
+        not any(f.startswith(str(REPO)) for f in frames)
+
+
+def check_interrupted(prog, code, err, what, delay=None):
+    lines = err.splitlines()
+    if code == -signal.SIGINT:
+        # killed by the signal before the interpreter took it over (the first
+        # milliseconds): nothing printed, as for any program
+        assert lines == [], f"{what}: {err}"
+        return
+    if delay is not None and delay < 0.05 and in_interpreter_start(err):
+        return
+    assert "Traceback" not in err, f"{what}:\n{err}"
+    assert code == 130, f"{what}: exit {code}\n{err}"
+    said = [l for l in lines if "interrupted" in l]
+    assert said and said[-1].startswith(f"{prog}: interrupted"), f"{what}:\n{err}"
+    if prog != "quadfl":
+        # one line: the process's own (a flight's children add theirs, see below)
+        assert lines == said[-1:], f"{what}:\n{err}"
+
+
+@pytest.mark.parametrize("style", ["python -m", "console script"])
+@pytest.mark.parametrize("prog", sorted(PROGS))
+def test_ctrl_c_at_any_moment_is_one_line(prog, style, tmp_path):
+    args = commands(tmp_path)[prog]
+    if style == "python -m":
+        argv = [PY, "-m", PROGS[prog], *args]
+    else:                   # what pip's console-script wrapper runs (pyproject.toml [project.scripts])
+        argv = [PY, "-c", f"import sys; from tools.launch import {LAUNCHER[prog]} as f; sys.argv[0] = {prog!r}; "
+                          f"sys.exit(f())", *args]
+    for delay in DELAYS:
+        code, err = interrupt(argv, delay)
+        check_interrupted(prog, code, err, f"{style} {prog}, SIGINT after {delay} s", delay)
+
+
+@pytest.mark.parametrize("prog", ["vehicle-sil", "offboard"])
+def test_ctrl_c_of_a_waiting_process_is_one_line(prog, tmp_path):
+    """Set up and waiting for its peer: the node's own line, exit 130."""
+    args = commands(tmp_path)[prog]
+    code, err = interrupt([PY, "-m", PROGS[prog], *args], 1.5)
+    check_interrupted(prog, code, err, f"{prog} waiting")
+
+
+def test_ctrl_c_of_a_flight_ends_with_quadfl_interrupted(tmp_path):
+    """``quadfl fly`` mid-flight: no traceback from any of the three processes,
+    and the last line is quadfl's. (The two children's own lines, ``...:
+    interrupted; logs are complete``, are forwarded by tools/flight.py.)"""
+    args = commands(tmp_path)["quadfl"]
+    for delay in (1.2, 2.0):
+        code, err = interrupt([PY, "-m", "tools.quadfl", *args[:-1], str(tmp_path / f"run{delay}")], delay)
+        check_interrupted("quadfl", code, err, f"quadfl fly, SIGINT after {delay} s")
+        lines = err.splitlines()
+        assert all(l.split(":")[0] in PROGS for l in lines), err
