@@ -129,6 +129,7 @@ def test_readme_commands_run_as_written_in_a_fresh_clone(tmp_path):
     p = subprocess.run(["bash", "--noprofile", "--norc", str(tmp_path / "readme.sh")], cwd=clone,
                        env=fresh_shell_env(), capture_output=True, text=True, timeout=1200)
     out = p.stdout + p.stderr
+    print(out)                          # shown with pytest -rP
     ran = [l for l in p.stdout.splitlines() if l.startswith("--- README.md:")]
     note = " (README.md has uncommitted changes: the clone has HEAD's)" if dirty else ""
     assert p.returncode == 0, (f"README.md: the shell stopped (exit {p.returncode}) after "
