@@ -14,7 +14,7 @@ import errno
 import os
 import signal
 import sys
-from typing import Callable
+from collections.abc import Callable
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
