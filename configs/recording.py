@@ -12,7 +12,8 @@ VEHICLE_LOG = "vehicle"     # vehicle.tlog: the link as the vehicle saw it, and 
 GROUND_LOG = "ground"       # offboard.tlog: the link as the ground saw it, and the tracked reference
 
 # what each replay is called and which log it takes
-_REPLAY = {VEHICLE_LOG: ("vehicle-sil replay", "vehicle.tlog"), GROUND_LOG: ("offboard replay", "offboard.tlog")}
+_REPLAY = {VEHICLE_LOG: ("vehicle-sil replay", "vehicle.tlog"),
+           GROUND_LOG: ("offboard replay", "offboard.tlog")}
 
 
 class RecordingError(ValueError):

@@ -39,8 +39,8 @@ def walk(parser: argparse.ArgumentParser):
 
 
 def run(*args, timeout=60, **kw):
-    return subprocess.run([PY, *args], capture_output=True, text=True, timeout=timeout, cwd=kw.pop("cwd", REPO),
-                          **kw)
+    return subprocess.run([PY, *args], capture_output=True, text=True, timeout=timeout,
+                          cwd=kw.pop("cwd", REPO), **kw)
 
 
 # ------------------------------------------------------------------ help --
@@ -142,7 +142,8 @@ def commands(tmp: Path) -> dict:
     return {
         "quadfl": ["fly", "r1_step", "--duration", "2", "--out", str(tmp / "run")],
         "vehicle-sil": ["run", "--config", "r1_step", "--port", "0", "--out", str(tmp / "v.tlog")],
-        "offboard": ["run", "--config", "r1_step", "--vehicle", "udpout:127.0.0.1:9", "--out", str(tmp / "g.tlog")],
+        "offboard": ["run", "--config", "r1_step", "--vehicle", "udpout:127.0.0.1:9",
+                     "--out", str(tmp / "g.tlog")],
     }
 
 
@@ -197,8 +198,8 @@ def test_ctrl_c_at_any_moment_is_one_line(prog, style, tmp_path):
     if style == "python -m":
         argv = [PY, "-m", PROGS[prog], *args]
     else:                   # what pip's console-script wrapper runs (pyproject.toml [project.scripts])
-        argv = [PY, "-c", f"import sys; from tools.launch import {LAUNCHER[prog]} as f; sys.argv[0] = {prog!r}; "
-                          f"sys.exit(f())", *args]
+        argv = [PY, "-c", f"import sys; from tools.launch import {LAUNCHER[prog]} as f; "
+                          f"sys.argv[0] = {prog!r}; sys.exit(f())", *args]
     for delay in DELAYS:
         code, err = interrupt(argv, delay)
         check_interrupted(prog, code, err, f"{style} {prog}, SIGINT after {delay} s", delay)

@@ -73,7 +73,8 @@ def test_bad_values_name_the_key(over, words):
     ({"trajectory": {"targt": [0, 0, 0, 0]}},
      "unknown config key 'trajectory.targt' (did you mean 'trajectory.target'?)"),
     ({"contrl": {"k3": 1}}, "unknown config key 'contrl' (did you mean 'control'?)"),
-    ({"link": {"uplink": {"los": 0.1}}}, "unknown config key 'link.uplink.los' (did you mean 'link.uplink.loss'?)"),
+    ({"link": {"uplink": {"los": 0.1}}},
+     "unknown config key 'link.uplink.los' (did you mean 'link.uplink.loss'?)"),
     # the right name at the wrong depth
     ({"tau_u": 25}, "unknown config key 'tau_u' (did you mean 'control.tau_u'?)"),
     # list items are checked against their dataclass

@@ -106,7 +106,8 @@ def script(lines: list[tuple[int, str]]) -> str:
 
 def fresh_shell_env() -> dict:
     """This environment less what an activated venv or a test run adds."""
-    drop = {"VIRTUAL_ENV", "PYTHONPATH", "PYTHONHOME", "QUADFL_VENV", "QUADFL_DEBUG", "PYTHONDONTWRITEBYTECODE"}
+    drop = {"VIRTUAL_ENV", "PYTHONPATH", "PYTHONHOME", "QUADFL_VENV", "QUADFL_DEBUG",
+            "PYTHONDONTWRITEBYTECODE"}
     env = {k: v for k, v in os.environ.items() if k not in drop and not k.startswith("PYTEST")}
     env["PATH"] = ":".join(p for p in env.get("PATH", "/usr/bin:/bin").split(":")
                            if p and not (Path(p).parent / "pyvenv.cfg").exists())

@@ -199,13 +199,16 @@ def add_link_options(ap) -> None:
                    help="fixed delay ground -> vehicle, ms (link.uplink_latency_ms)")
     g.add_argument("--downlink-latency-ms", type=float, metavar="MS",
                    help="fixed delay vehicle -> ground, ms (link.downlink_latency_ms)")
-    g.add_argument("--jitter-ms", metavar="MS[:MS]", help="ms, random part of the latency (distribution: link.uplink.jitter_dist, uniform)")
+    g.add_argument("--jitter-ms", metavar="MS[:MS]",
+                   help="ms, random part of the latency (its distribution: link.uplink.jitter_dist, uniform)")
     g.add_argument("--loss", metavar="P[:P]", help="loss probability, 0 to 0.99")
-    g.add_argument("--burst-len", metavar="N[:N]", help="packets: mean length of a loss burst (Gilbert-Elliott); unset, losses are independent")
+    g.add_argument("--burst-len", metavar="N[:N]",
+                   help="packets: mean length of a loss burst (Gilbert-Elliott); unset, losses are independent")
     g.add_argument("--blackout", action="append", default=[], metavar="START:DURATION",
                    help="s: cut the uplink (repeatable)")
     g.add_argument("--link-trace", metavar="CSV[:CSV]",
-                   help="per-packet delays and losses from a recorded trace (as quadfl link-trace writes); replaces jitter and loss")
+                   help="per-packet delays and losses from a recorded trace (as quadfl link-trace writes); "
+                        "replaces jitter and loss")
     g.add_argument("--link-preset", metavar="NAME[:NAME]",
                    help="radio-2g4 | telemetry-57k6: sets only the radio's air rate, framing overhead and "
                         "queue limit (where not set); latency, jitter, loss, duplicates and corruption "

@@ -940,7 +940,7 @@ def main_link_trace(run_dir: str | os.PathLike, out_dir: str | os.PathLike | Non
 
 def _dump_args(d: argparse.ArgumentParser) -> None:
     d.add_argument("file", type=Path, metavar="FILE.tlog", help="a telemetry log (RUN_DIR/vehicle.tlog, "
-                   "offboard.tlog, or any MAVLink 2 tlog)")
+                   "offboard.tlog, or any MAVLink tlog)")
     d.add_argument("--json", action="store_true", help="one JSON object a line")
     d.add_argument("--types", metavar="A,B", help="only these message types (comma-separated)")
 

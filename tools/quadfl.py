@@ -28,7 +28,8 @@ DESCRIPTION = ("quadfl: feedback-linearizing quadrotor control flown over a real
                "UDP ports of 127.0.0.1, flies the scenario and writes a run folder with its summary and "
                "figure; 'quadfl scenarios' lists the shipped scenarios; 'quadfl demo' flies the paper's "
                "R1 step with the defaults.")
-CLOCK_HELP = "lockstep (default): simulated time, as fast as the CPU allows, reproducible; realtime: the wall clock"
+CLOCK_HELP = ("lockstep (default): simulated time, as fast as the CPU allows, reproducible; "
+              "realtime: the wall clock")
 
 
 def _r3(args, out: Path, over: dict) -> int:
@@ -81,7 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", type=Path, help="run folder (default runs/<scenario>-<time>)")
     f.add_argument("--gcs", help="also stream to a ground station: udpout:HOST:PORT")
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
-    f.add_argument("--quiet", action="store_true", help="print only the summary (not the processes' progress)")
+    f.add_argument("--quiet", action="store_true",
+                   help="print only the summary, not the two processes' progress and messages")
     add_link_options(f)
     e = sub.add_parser("experiment", help="reproduce one of the paper's results (r1, r2, r3-weave, r3-yaw) or sweep")
     e.add_argument("name", help="r1 (position and yaw step, Fig. 2) | r2 (side steps and thrust delay, Fig. 3) "
