@@ -20,6 +20,21 @@ EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
 _interrupt_said = False
+_sigint_ignored: bool | None = None     # SIGINT was ignored when we started (nohup, a script's `cmd &`)
+
+
+def _take_sigint(handler) -> None:
+    """Handle SIGINT with ``handler``, unless the process started with it
+    ignored (Python keeps it ignored then, and so do we) or this is not the
+    main thread (signals are not ours to take there)."""
+    global _sigint_ignored
+    if _sigint_ignored is None:
+        _sigint_ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    if not _sigint_ignored:
+        try:
+            signal.signal(signal.SIGINT, handler)
+        except ValueError:
+            pass
 
 
 def _say_interrupted(prog: str) -> None:
@@ -42,10 +57,7 @@ def quiet_interrupts(prog: str) -> None:
         _say_interrupted(prog)
         os._exit(EXIT_INTERRUPTED)
 
-    try:
-        signal.signal(signal.SIGINT, handler)
-    except ValueError:          # not the main thread: signals are not ours to take
-        pass
+    _take_sigint(handler)
 
 
 def run_main(prog: str, main: Callable[[], int],
@@ -63,7 +75,7 @@ def run_main(prog: str, main: Callable[[], int],
         try:
             from configs.schema import ConfigError
             known = (ConfigError, *(user_errors() if callable(user_errors) else user_errors))
-            signal.signal(signal.SIGINT, signal.default_int_handler)
+            _take_sigint(signal.default_int_handler)
             code = main()
         finally:
             quiet_interrupts(prog)
