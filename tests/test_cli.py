@@ -223,3 +223,19 @@ def test_ctrl_c_of_a_flight_ends_with_quadfl_interrupted(tmp_path):
         check_interrupted("quadfl", code, err, f"quadfl fly, SIGINT after {delay} s")
         lines = err.splitlines()
         assert all(l.split(":")[0] in PROGS for l in lines), err
+
+
+def test_a_process_started_with_sigint_ignored_keeps_it_ignored(tmp_path):
+    """As Python itself does (nohup, a script's ``cmd &``): the front ends take
+    Ctrl-C only when it is theirs to take."""
+    args = commands(tmp_path)["vehicle-sil"]
+    p = subprocess.Popen([PY, "-m", PROGS["vehicle-sil"], *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, cwd=REPO, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        assert "listening on udp" in p.stdout.readline()
+        p.send_signal(signal.SIGINT)
+        with pytest.raises(subprocess.TimeoutExpired):
+            p.wait(timeout=1.0)
+    finally:
+        p.kill()
+        p.wait()
