@@ -5,6 +5,7 @@ the three front ends)."""
 import argparse
 import os
 import re
+import shlex
 import signal
 import subprocess
 import sys
@@ -229,8 +230,9 @@ def test_a_process_started_with_sigint_ignored_keeps_it_ignored(tmp_path):
     """As Python itself does (nohup, a script's ``cmd &``): the front ends take
     Ctrl-C only when it is theirs to take."""
     args = commands(tmp_path)["vehicle-sil"]
-    p = subprocess.Popen([PY, "-m", PROGS["vehicle-sil"], *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, cwd=REPO, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    cmd = " ".join(shlex.quote(a) for a in [PY, "-m", PROGS["vehicle-sil"], *args])
+    p = subprocess.Popen(["bash", "-c", f"trap '' INT; exec {cmd}"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, cwd=REPO)
     try:
         assert "listening on udp" in p.stdout.readline()
         p.send_signal(signal.SIGINT)
