@@ -13,7 +13,7 @@ import numpy as np
 
 from configs.schema import load_config, merge_overrides
 from tools.flight import fly
-from tools.report import load_truth, step_metrics
+from tools.report import load_truth, side_step_metrics, step_metrics  # noqa: F401 (side_step_metrics: R2's, here since it began)
 
 # the paper's colours (Fig. 2: cascaded blue, reduced orange, FL green)
 COLOURS = {"so3": "tab:blue", "reduced": "tab:orange", "fl": "tab:green"}
@@ -32,7 +32,7 @@ def run_r1(out: Path, overrides: dict, clock: str = "lockstep") -> dict:
     for i, ctl in enumerate(R1_CONTROLLERS, 1):
         _progress(i, len(R1_CONTROLLERS), ctl)
         over = merge_overrides(overrides, {"controller": ctl})
-        s = fly("r1_step", out / ctl, clock, over, quiet=True, plot=False)
+        s = fly("r1_step", out / ctl, clock, over, quiet=True)
         cfg = load_config(out / ctl / "config.yaml")
         st = step_metrics(load_truth(out / ctl / "vehicle.tlog"), cfg.trajectory.start,
                           cfg.trajectory.target, cfg.trajectory.at)
@@ -60,7 +60,10 @@ def print_r1(summary: dict, out: Path) -> None:
         t95 = f"{r['t95_s']:.2f}" if r["t95_s"] is not None else "-"
         print(f"{ctl:<10} {r['max_dev_x_m'] * 1000:12.1f} {r['max_dev_z_m'] * 1000:12.1f} {t95:>7} "
               f"{r['overshoot_pct']:12.1f}")
-    print(f"files: {out}/ (summary.json, r1.png, and a run folder per controller)")
+    print("  max |dx|, max |dz|: the largest deviation from the straight line along world x and z (mm); "
+          "t95: time from the step\n  until 95 % of the way along the line (s); overshoot: the largest travel "
+          "past the target along the line, % of the step length")
+    print(f"files: {out}/ (summary.json, r1.png, and a run folder per controller with its flight.png)")
 
 
 def plot_r1(out: Path, png: Path, summary: dict) -> None:
@@ -104,37 +107,6 @@ def plot_r1(out: Path, png: Path, summary: dict) -> None:
 
 # ------------------------------------------------------------------- R2 ---
 
-def side_step_metrics(tr, traj, settle_frac: float = 0.02) -> dict:
-    """Per step of a side_steps flight: altitude error (max and RMS over the
-    step's window) and settling time (within ``settle_frac`` of the step length
-    of the new target, for good)."""
-    p0 = np.asarray(traj.start[:3])
-    p1 = np.asarray(traj.target[:3])
-    L = float(np.linalg.norm(p1 - p0))
-    steps = []
-    for k in range(traj.count):
-        t0 = traj.at + k * traj.period
-        t1 = t0 + traj.period
-        win = (tr.t >= t0) & (tr.t < t1)
-        if not win.any():
-            break
-        goal = p1 if k % 2 == 0 else p0
-        z_err = tr.p_w[win, 2] - goal[2]
-        dist = np.linalg.norm(tr.p_w[win] - goal, axis=1)
-        outside = np.nonzero(dist > settle_frac * L)[0]
-        settle = float(tr.t[win][outside[-1]] - t0) if outside.size else 0.0
-        if outside.size and outside[-1] == win.sum() - 1:
-            settle = None                                # never settled in its window
-        steps.append({"max_alt_err_m": float(np.abs(z_err).max()),
-                      "rms_alt_err_m": float(np.sqrt(np.mean(z_err ** 2))), "settling_s": settle})
-    st = [s["settling_s"] for s in steps if s["settling_s"] is not None]
-    return {"steps": steps,
-            "max_alt_err_m": max(s["max_alt_err_m"] for s in steps),
-            "rms_alt_err_m": float(np.sqrt(np.mean([s["rms_alt_err_m"] ** 2 for s in steps]))),
-            "median_settling_s": float(np.median(st)) if st else None,
-            "unsettled_steps": sum(1 for s in steps if s["settling_s"] is None)}
-
-
 def run_r2(out: Path, plants: list[str], overrides: dict, plant_tau: float,
            clock: str = "lockstep") -> dict:
     jobs = [(p, name, tau_u) for p in plants for name, tau_u in R2_CONFIGS]
@@ -145,7 +117,7 @@ def run_r2(out: Path, plants: list[str], overrides: dict, plant_tau: float,
         if plant == "ideal":
             over = merge_overrides(over, {"ideal": {"tau": plant_tau}})
         run = out / plant / name
-        fly("r2_side_steps", run, clock, over, quiet=True, plot=False)
+        fly("r2_side_steps", run, clock, over, quiet=True)
         cfg = load_config(run / "config.yaml")
         m = side_step_metrics(load_truth(run / "vehicle.tlog"), cfg.trajectory)
         res.setdefault(plant, {})[name] = {"tau_u": tau_u, **m}
@@ -176,7 +148,11 @@ def print_r2(summary: dict, out: Path) -> None:
             red = r["alt_err_reduction_vs_nodelay"]
             print(f"  {name:<11} {r['max_alt_err_m'] * 1000:15.2f} {r['rms_alt_err_m'] * 1000:15.2f} "
                   f"{st:>11} {red:10.1f}x")
-    print(f"files: {out}/ (summary.json, r2.png, and a run folder per plant and configuration)")
+    print("  max / rms alt err: the altitude error over each step's window (mm), the largest of all steps / the RMS "
+          "over all;\n  settling s: the median over the steps of the time from a step until the vehicle stays within "
+          "2 % of the step\n  length of the new target; vs nodelay: fl-nodelay's max alt err divided by this "
+          "row's (how many times smaller)")
+    print(f"files: {out}/ (summary.json, r2.png, and a run folder per plant and configuration with its flight.png)")
 
 
 def plot_r2(out: Path, png: Path, summary: dict) -> None:
@@ -228,10 +204,10 @@ def run_link_sweep(out: Path, overrides: dict, latencies=SWEEP_LATENCY_MS, losse
         _progress(i, len(jobs), name)
         over = merge_overrides(overrides, {"link": {"uplink_latency_ms": lat, "downlink_latency_ms": lat,
                                            "uplink": {"loss": loss}, "downlink": {"loss": loss}}})
-        s = fly(sc, out / name, clock, over, quiet=True, plot=False)
+        s = fly(sc, out / name, clock, over, quiet=True)
         f = s["figures"]
         v = s["run"]["vehicle"]
-        failsafe = v["counters"]["mode_changes"] > 1
+        failsafe = v["counters"].get("failsafe_entries", v["counters"]["mode_changes"] - 1) > 0
         if sc == "r1_step":
             st = f["step"]
             dev = max(st["max_cross_track_m"], st["max_vertical_dev_m"])
@@ -253,14 +229,22 @@ def run_link_sweep(out: Path, overrides: dict, latencies=SWEEP_LATENCY_MS, losse
     return summary
 
 
+BROKE_DOWN = ("x: broke down, i.e. the failsafe engaged (no valid command for command_hold_s), or the vehicle ended "
+              "more than 0.1 m from its target,\n   or (the step) it left the straight line by more than 0.1 m")
+
+
 def print_link_sweep(summary: dict, out: Path) -> None:
     cells = summary["cells"]
     losses = sorted({c["loss"] for c in cells})
     lats = sorted({c["latency_ms"] for c in cells})
-    for sc, what, fmt in (("r1_step", "R1 step: max deviation from the line (mm) / overshoot (m)",
-                           lambda c: f"{c['max_line_dev_m'] * 1000:.1f}/{c['overshoot_m']:.2f}"),
-                          ("wind_hover", "hover in steady wind, L1 compensating: rms / max error (mm)",
-                           lambda c: f"{c['rms_error_m'] * 1000:.0f}/{c['max_error_m'] * 1000:.0f}")):
+    for sc, what, fmt, legend in (
+            ("r1_step", "R1 step: max deviation from the line / final position error (mm)",
+             lambda c: f"{c['max_line_dev_m'] * 1000:.1f}/{c['final_position_error_m'] * 1000:.1f}",
+             "max deviation: the largest distance from the straight start-target line, horizontal or vertical; "
+             "final: the distance\n   from the target at the end"),
+            ("wind_hover", "hover in steady wind, L1 compensating: rms / final position error (mm)",
+             lambda c: f"{c['rms_error_m'] * 1000:.0f}/{c['final_position_error_m'] * 1000:.0f}",
+             "rms: the RMS distance from the hover point over the flight; final: the distance at the end")):
         print(f"\nlink sweep, {what}; latency and loss each way (x: broke down)")
         print(f"{'latency':>9} " + " ".join(f"{'loss ' + format(l * 100, 'g') + '%':>16}" for l in losses))
         for lat in lats:
@@ -269,7 +253,9 @@ def print_link_sweep(summary: dict, out: Path) -> None:
                 c = next(c for c in cells if c["scenario"] == sc and c["latency_ms"] == lat and c["loss"] == l)
                 row.append(f"{fmt(c) + (' x' if c['broke_down'] else ''):>16}")
             print(f"{lat:>7g}ms " + " ".join(row))
-    print(f"files: {out}/ (summary.json, link_sweep.png, and a run folder per cell)")
+        print(f"  {legend}\n  latency: one way, each direction; loss: the probability each packet is lost, each direction")
+        print(f"  {BROKE_DOWN}")
+    print(f"files: {out}/ (summary.json, link_sweep.png, and a run folder per cell with its flight.png)")
 
 
 def plot_link_sweep(summary: dict, png: Path, latencies, losses) -> None:
@@ -282,7 +268,7 @@ def plot_link_sweep(summary: dict, png: Path, latencies, losses) -> None:
     panels = (("r1_step", "max_line_dev_m", "R1 step: max deviation from the line (m)"),
               ("r1_step", "final_position_error_m", "R1 step: final position error (m)"),
               ("wind_hover", "rms_error_m", "hover in wind: rms error (m)"),
-              ("wind_hover", "final_position_error_m", "hover in wind: final error (m)"))
+              ("wind_hover", "final_position_error_m", "hover in wind: final position error (m)"))
     fig, axs = plt.subplots(2, 2, figsize=(12, 8.5), constrained_layout=True)
     for ax, (sc, key, label) in zip(axs.ravel(), panels):
         def cell(lat, l):
@@ -298,6 +284,7 @@ def plot_link_sweep(summary: dict, png: Path, latencies, losses) -> None:
         ax.set_yticks(range(len(latencies)), [f"{lat:g}" for lat in latencies])
         ax.set_xlabel("loss, each way")
         ax.set_ylabel("latency each way (ms)")
-    fig.suptitle("link sweep: tracking under latency and loss (x: breaks down)")
+    fig.suptitle("link sweep: the table's figures under latency and loss\n(x: broke down: failsafe, "
+                 "or ended > 0.1 m from the target, or the step left the line by > 0.1 m)")
     fig.savefig(png, dpi=110)
     plt.close(fig)

@@ -13,10 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from configs.schema import load_config, merge_overrides
-from mavlink_dialect.tlog import read_tlog
-from tools.learner_targets import pairs
 from tools.flight import fly
-from tools.report import load_ground_series, load_truth, weave_error
+from tools.report import disturbance_series, load_truth, weave_error  # noqa: F401 (disturbance_series: was here)
 
 WEAVE_STRATEGIES = ("fl", "fl+l1", "pd+issgpr", "fl+issgpr")
 YAW_STRATEGIES = ("fl", "fl+l1", "fl+issgpr-nodyn", "fl+issgpr")
@@ -55,19 +53,6 @@ def yaw_metrics(run: Path) -> dict:
             "t": tr.t[on].tolist()[::10], "speed_m_s": speed[on].tolist()[::10]}
 
 
-def disturbance_series(run: Path) -> dict:
-    """From the ground's log: the measured acceleration error (the learner's
-    training target ``(v_t - v_{t-dT}) / dT - (u z + g)`` with the run's
-    ``learner.dT``, before any model; ``tools.learner_targets.pairs``) and the
-    ``f_e`` the ground sent (FL_DISTURBANCE), world ENU; column 0 the time (s)."""
-    cfg = load_config(run / "config.yaml")
-    g = np.array([0.0, 0.0, -cfg.control.gravity])
-    _, y, t = pairs(load_ground_series(run), "velocity", cfg.learner.dT, g, yaw=False)
-    fe = [(m.time_usec * 1e-6, *m.f_e) for _, m in read_tlog(run / "offboard.tlog")
-          if m.get_type() == "FL_DISTURBANCE"]
-    return {"measured": np.column_stack((t, y)), "f_e": np.array(fe)}
-
-
 # ---------------------------------------------------------- experiment ---
 
 def run_r3(kind: str, out: Path, strategies, seeds, trials: int, overrides: dict,
@@ -92,7 +77,7 @@ def run_r3(kind: str, out: Path, strategies, seeds, trials: int, overrides: dict
                 over = merge_overrides(overrides, {"strategy": strat, "seed": seed * 1000 + k,
                                           "learner": {"state_in": str(model), "state_out": str(model)}})
                 run = folder / f"trial{k}"
-                fly(scenario, run, clock, over, quiet=True, plot=False)
+                fly(scenario, run, clock, over, quiet=True)
                 rows.append(metric(run))
             res.setdefault(f"seed{seed}", {})[strat] = rows
     summary = summarize_r3(kind, res, trials)
@@ -123,41 +108,68 @@ def settled_after(rows: list) -> int | None:
 
 
 def summarize_r3(kind: str, res: dict, trials: int) -> dict:
-    """Converged figures (trials 2 on), ratios against fl+l1, per seed."""
+    """Per seed: each strategy's figure per trial, its ``score`` (the mean of
+    trials 2 on, the ``converged`` figure; with one trial, trial 1's figure,
+    which is not converged: there is then no ``converged`` key) and the ratio
+    against fl+l1 of the scores."""
     key = _key(kind)
     out: dict = {"experiment": f"r3-{kind}", "metric": key, "per_seed": {}, "trials": res}
     for seed, strats in res.items():
-        conv = {s: float(np.mean([r[key] for r in rows[1:]] if len(rows) > 1 else [rows[0][key]]))
-                for s, rows in strats.items()}
-        d = {"converged": conv, "per_trial": {s: [r[key] for r in rows] for s, rows in strats.items()}}
-        if "fl+l1" in conv and "fl+issgpr" in conv:
-            d["reduction_vs_l1"] = 1.0 - conv["fl+issgpr"] / conv["fl+l1"]
+        n = min(len(rows) for rows in strats.values())
+        score = {s: float(np.mean([r[key] for r in rows[1:]] if n > 1 else [rows[0][key]]))
+                 for s, rows in strats.items()}
+        of = f"trials 2-{n}" if n > 2 else ("trial 2" if n == 2 else "trial 1 only, not converged")
+        d = {"score": score, "score_of": of,
+             "per_trial": {s: [r[key] for r in rows] for s, rows in strats.items()}}
+        if n > 1:
+            d["converged"] = score
+        if "fl+l1" in score and "fl+issgpr" in score:
+            d["reduction_vs_l1"] = 1.0 - score["fl+issgpr"] / score["fl+l1"]
         if kind == "weave":
             d["per_circuit"] = {s: [c for r in rows for c in r["per_circuit_m"]] for s, rows in strats.items()}
             d["settled_after_circuits"] = {s: settled_after(rows) for s, rows in strats.items()
                                            if "issgpr" in s and len(rows) > 1}
-        if kind == "yaw" and {"fl+issgpr", "fl+issgpr-nodyn", "fl+l1"} <= conv.keys():
-            d["ordering_holds"] = bool(conv["fl+issgpr"] < conv["fl+issgpr-nodyn"] < conv["fl+l1"])
+        if kind == "yaw" and {"fl+issgpr", "fl+issgpr-nodyn", "fl+l1"} <= score.keys():
+            d["ordering_holds"] = bool(score["fl+issgpr"] < score["fl+issgpr-nodyn"] < score["fl+l1"])
         out["per_seed"][seed] = d
     return out
+
+
+def _lower(r: float) -> str:
+    """A reduction as words: ``41.4 % lower`` or ``41.4 % higher``."""
+    return f"{abs(r) * 100:.1f} % {'lower' if r >= 0 else 'higher'}"
 
 
 def print_r3(summary: dict, out: Path) -> None:
     kind = summary["experiment"]
     unit = "mean position error (mm)" if kind == "r3-weave" else "mean speed (mm/s)"
-    print(f"\n{kind}: {unit}, per trial; converged = mean of trials 2 on")
+    first = next(iter(summary["per_seed"].values()), {})
+    n = len(next(iter(first.get("per_trial", {}).values()), []))
+    head = "converged = mean of trials 2 on" if n > 1 else "one trial: nothing converged, the figures are trial 1's"
+    print(f"\n{kind}: {unit}, per trial; {head}")
     for seed, d in summary["per_seed"].items():
         print(f"{seed}:")
+        print(f"  {'strategy':<16} " + "  ".join(f"{'trial ' + str(k + 1):>7}" for k in range(n))
+              + ("   converged" if "converged" in d else ""))
         for s, vals in d["per_trial"].items():
             trial_txt = "  ".join(f"{v * 1000:7.1f}" for v in vals)
-            print(f"  {s:<16} {trial_txt}   converged {d['converged'][s] * 1000:7.1f}")
+            conv = f"   {d['converged'][s] * 1000:9.1f}" if "converged" in d else ""
+            print(f"  {s:<16} {trial_txt}{conv}")
         if "reduction_vs_l1" in d:
-            print(f"  fl+issgpr vs fl+l1: {d['reduction_vs_l1'] * 100:.1f} % lower")
+            print(f"  fl+issgpr vs fl+l1 over {d['score_of']}: {_lower(d['reduction_vs_l1'])}")
         for s, k in d.get("settled_after_circuits", {}).items():
             print(f"  {s}: per-circuit error inside the converged trials' band after {k} circuit(s)")
         if "ordering_holds" in d:
             print(f"  fl+issgpr < fl+issgpr-nodyn < fl+l1: {'holds' if d['ordering_holds'] else 'does not hold'}")
-    print(f"files: {out}/ (summary.json, figures, seed<S>/<strategy>/trial<k>/)")
+    if kind == "r3-weave":
+        print("  trial k: the strategy's mean distance from the weave reference over trial k, from the entry on "
+              "(mm); each trial\n  starts from the model the previous one saved")
+    else:
+        print("  trial k: the strategy's mean speed while yawing in place over trial k, from the start of the yaw "
+              "ramp to its end\n  (mm/s; the reference holds still, so any speed is the wind's push not compensated)")
+    if n > 1:
+        print("  converged: the mean of trials 2 on (trial 1 learns from an empty model)")
+    print(f"files: {out}/ (summary.json, figures, seed<S>/<strategy>/trial<k>/ with their flight.png)")
 
 
 # -------------------------------------------------------------- figures ---
@@ -165,10 +177,13 @@ def print_r3(summary: dict, out: Path) -> None:
 def _finish(fig, ax, xlabel: str, ylabel: str, title: str, path: Path) -> Path:
     """Label, legend and grid one single-axis figure, write it to ``path``, close it."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
-    ax.legend()
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend()
+    ax.yaxis.set_major_locator(MaxNLocator(nbins=6))
     ax.grid(alpha=0.3)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -176,45 +191,64 @@ def _finish(fig, ax, xlabel: str, ylabel: str, title: str, path: Path) -> Path:
 
 
 def plot_r3(out: Path, summary: dict) -> list[Path]:
+    """The R3 figures of the first seed. Trials 2 on are the converged ones
+    and the time plots show them; with one trial they show trial 1, and say so."""
+    import warnings
+
     import matplotlib
     matplotlib.use("Agg")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # no library warning reaches the terminal
+        return _plot_r3(out, summary)
+
+
+def _plot_r3(out: Path, summary: dict) -> list[Path]:
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     kind = summary["experiment"]
     pngs = []
     seed = next(iter(summary["per_seed"]))
     trials = summary["trials"][seed]
     strategies = list(trials)
+    n = min(len(rows) for rows in trials.values())
+    k0 = 1 if n > 1 else 0                       # the first trial shown
+    shown = "trials 2 and on" if n > 1 else "trial 1 (the only one: learning from an empty model)"
     if kind == "r3-weave":
         fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
         for s in strategies:
             t_off = 0.0
             for k, r in enumerate(trials[s]):
                 t = np.asarray(r["t"])
+                if k < k0 or not t.size:
+                    continue
                 e = np.convolve(r["error_m"], np.ones(25) / 25, mode="same")
-                if k >= 1:
-                    ax.plot(t - t[0] + t_off, e, color=COLOURS[s], label=s if k == 1 else None)
-                    t_off += t[-1] - t[0]
-        pngs.append(_finish(fig, ax, "time over trials 2 and on (s)", "position error (m, smoothed)",
+                ax.plot(t - t[0] + t_off, e, color=COLOURS[s], label=s if k == k0 else None)
+                t_off += t[-1] - t[0]
+        pngs.append(_finish(fig, ax, f"time over {shown} (s)", "position error (m, smoothed)",
                             f"R3 weave, {seed}: position error (cf. the paper's Fig. 7)", out / "weave_error.png"))
         fig, ax = plt.subplots(figsize=(8, 4), constrained_layout=True)
         for s in strategies:
             pc = summary["per_seed"][seed]["per_circuit"][s]
             ax.plot(range(1, len(pc) + 1), np.asarray(pc) * 1000, "o-", color=COLOURS[s], label=s)
-        pngs.append(_finish(fig, ax, "circuit (three per trial)", "mean position error (mm)",
+        n_circ = max((len(summary["per_seed"][seed]["per_circuit"][s]) for s in strategies), default=0)
+        ax.set_xlim(0.5, max(n_circ, 1) + 0.5)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True, min_n_ticks=1))
+        pngs.append(_finish(fig, ax, "circuit (counted over the trials in order)",
+                            "mean position error (mm)",
                             f"R3 weave, {seed}: mean error per circuit (cf. Fig. 8)", out / "weave_per_circuit.png"))
     else:
         fig, ax = plt.subplots(figsize=(10, 4), constrained_layout=True)
         for s in strategies:
             for k, r in enumerate(trials[s]):
-                if k >= 1:
+                if k >= k0 and r["t"]:
                     sp = np.convolve(r["speed_m_s"], np.ones(25) / 25, mode="same")
-                    ax.plot(r["t"], sp, color=COLOURS[s], alpha=0.8, label=s if k == 1 else None)
+                    ax.plot(r["t"], sp, color=COLOURS[s], alpha=0.8, label=s if k == k0 else None)
         pngs.append(_finish(fig, ax, "t (s)", "speed (m/s, smoothed)",
-                            f"R3 yaw in place, {seed}: speed, trials 2 on overlaid (cf. the paper's Fig. 9)",
+                            f"R3 yaw in place, {seed}: speed, {shown} overlaid (cf. the paper's Fig. 9)",
                             out / "yaw_speed.png"))
     # measured disturbance vs the learned prediction vs the L1 estimate (x, last trial)
-    last = len(trials[strategies[0]])
+    last = n
     fig, axs = plt.subplots(2, 1, figsize=(10, 5.5), constrained_layout=True, sharex=True)
     for ax, axis, name in ((axs[0], 1, "x"), (axs[1], 2, "y")):
         for s, colour, label in (("fl+issgpr", "tab:orange", "learned model (fl+issgpr)"),
@@ -229,7 +263,8 @@ def plot_r3(out: Path, summary: dict) -> list[Path]:
             ax.plot(fe[:, 0], fe[:, axis], color=colour, label=label)
         ax.set_ylabel(f"f_e {name} (m/s^2)")
         ax.grid(alpha=0.3)
-    axs[0].legend(fontsize=8)
+    if axs[0].get_legend_handles_labels()[0]:
+        axs[0].legend(fontsize=8)
     axs[1].set_xlabel("t (s)")
     axs[0].set_title(f"{kind}, {seed}, trial {last}: acceleration disturbance (cf. the paper's Fig. 10)")
     pngs.append(out / ("weave_disturbance.png" if kind == "r3-weave" else "yaw_disturbance.png"))
@@ -258,7 +293,7 @@ def run_sweep(out: Path, what: str, values, seeds, trials: int, overrides: dict,
             strategies = ("fl+l1",) if what == "l1" and kind in ml_once else ("fl+l1", "fl+issgpr")
             s = run_r3(kind, out / f"{what}-{v:g}" / kind, strategies, seeds, trials, over, clock,
                        progress=False)
-            conv = {st: [s["per_seed"][f"seed{sd}"]["converged"][st] for sd in seeds] for st in strategies}
+            conv = {st: [s["per_seed"][f"seed{sd}"]["score"][st] for sd in seeds] for st in strategies}
             if what == "l1":                     # the learner's figures of the first value serve them all
                 conv["fl+issgpr"] = ml_once.setdefault(kind, conv.get("fl+issgpr"))
             l1, ml = float(np.mean(conv["fl+l1"])), float(np.mean(conv["fl+issgpr"]))
@@ -266,7 +301,8 @@ def run_sweep(out: Path, what: str, values, seeds, trials: int, overrides: dict,
                          "per_seed": {f"seed{sd}": {"fl+l1": a, "fl+issgpr": b, "reduction_vs_l1": 1.0 - b / a}
                                       for sd, a, b in zip(seeds, conv["fl+l1"], conv["fl+issgpr"])}}
         rows.append(row)
-    summary = {"experiment": "r3-sweep", "what": what, "seeds": seeds, "trials": trials, "rows": rows}
+    summary = {"experiment": "r3-sweep", "what": what, "seeds": seeds, "trials": trials, "rows": rows,
+               "score_of": "trials 2 on, converged" if trials > 1 else "trial 1 only, not converged"}
     (out / f"sweep_{what}.json").write_text(json.dumps(summary, indent=1))
     plot_sweep(out, summary)
     return summary
@@ -312,8 +348,8 @@ def plot_sweep(out: Path, summary: dict) -> Path:
 
 def print_sweep(s: dict, out: Path) -> None:
     seeds = ", ".join(str(x) for x in s["seeds"])
-    print(f"\nr3-sweep over {s['what']} (seeds {seeds}: the mean of their converged figures; "
-          f"{s['trials']} trials, converged = trials 2 on)")
+    of = "converged figures (trials 2 on)" if s["trials"] > 1 else "trial 1 figures (one trial: not converged)"
+    print(f"\nr3-sweep over {s['what']} (seeds {seeds}: the mean of their {of}; {s['trials']} trial(s))")
     print(f"{'value':>8} {'weave l1 mm':>12} {'weave ml mm':>12} {'weave cut':>10} {'yaw l1 mm/s':>12} "
           f"{'yaw ml mm/s':>12} {'yaw cut':>8}")
     for r in s["rows"]:
@@ -325,4 +361,7 @@ def print_sweep(s: dict, out: Path) -> None:
             per = "  ".join(f"{sd}: weave {w['per_seed'][sd]['reduction_vs_l1'] * 100:.1f} %, "
                             f"yaw {y['per_seed'][sd]['reduction_vs_l1'] * 100:.1f} %" for sd in w["per_seed"])
             print(f"{'':>8}   per seed: {per}")
+    print("  weave l1 / ml: fl+l1's / fl+issgpr's mean position error on the weave (mm); yaw l1 / ml: their mean "
+          "speed while\n  yawing in place (mm/s); cut: 1 - ml / l1, how much lower fl+issgpr's figure is than "
+          "fl+l1's (negative: higher)")
     print(f"files: {out}/sweep_{s['what']}.json, sweep_{s['what']}.png")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from configs.schema import config_hash, dump_yaml, load_config
 from tools.provenance import commit, versions
-from tools.report import plot_flight, summarize
+from tools.report import load_vehicle_log, plot_flight, strategy_text, summarize
 
 
 class FlyError(RuntimeError):
@@ -130,33 +130,83 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
 def finish_run(out: Path, cfg, clock: str, wall_s: float, plot: bool = True) -> dict:
     vstats = json.loads((out / "vehicle_stats.json").read_text())
     gstats = json.loads((out / "offboard_stats.json").read_text())
+    vlog = load_vehicle_log(out / "vehicle.tlog")
+    figures = summarize(out, cfg, vstats, gstats, vlog=vlog)
+    st = figures["strategy"]
     summary = {
-        "figures": summarize(out, cfg),
+        "figures": figures,
         "run": {"clock": clock, "seed": cfg.seed, "config_hash": f"{config_hash(cfg):016x}",
-                "plant": cfg.plant, "controller": cfg.controller,
+                "plant": cfg.plant, "controller": cfg.controller, "strategy": st["strategy"],
+                "compensation": cfg.compensation, "disturbance_dynamics": st["disturbance_dynamics"],
                 "speed_sim_per_wall": vstats.get("speed"), "wall_s_total": wall_s,
                 "vehicle": vstats, "ground": gstats},
         "provenance": {"commit": commit(), **versions()},
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if plot:
-        plot_flight(out, out / "flight.png", title=f"{out.name}: {cfg.controller} on the {cfg.plant} plant, {clock}")
+        plot_flight(out, out / "flight.png", title=f"{out.name}: {clock}, seed {cfg.seed}", cfg=cfg,
+                    vlog=vlog, figs=figures)
     return summary
+
+
+def _ms(x) -> str:
+    return f"{x * 1000:.1f} mm"
+
+
+def _s(x) -> str:
+    return f"{x:.2f} s" if x is not None else "never"
+
+
+def _link_line(link: dict) -> str:
+    """``link: uplink lost 162 of 555 (29.2 %: burst 162), ...`` or that nothing went wrong."""
+    parts = []
+    for d in ("uplink", "downlink"):
+        x = link.get(d)
+        if not x:
+            continue
+        bits = []
+        if x["lost"]:
+            causes = ", ".join(f"{k} {v}" for k, v in x["lost_by_cause"].items())
+            bits.append(f"lost {x['lost']} of {x['sent']} ({x['lost_pct']:.1f} %: {causes})")
+        for key, what in (("duplicated", "duplicated"), ("corrupted", "corrupted"),
+                          ("commands_too_old", "commands too late (older than command_hold_s)"),
+                          ("commands_overtaken", "commands behind a newer one"),
+                          ("poses_overtaken", "poses behind a newer one")):
+            if x.get(key):
+                bits.append(f"{x[key]} {what}")
+        if bits:
+            parts.append(f"{d} " + ", ".join(bits))
+    bo = link.get("blackouts", {})
+    for d in ("uplink", "downlink"):
+        for a, b in bo.get(d, []):
+            parts.append(f"{d} blackout {a:.2f}-{b:.2f} s")
+    if not parts:
+        return "  link: no packet lost, duplicated, corrupted or late"
+    return "  link: " + "; ".join(parts)
 
 
 def print_summary(out: Path, s: dict) -> None:
     f = s["figures"]
     r = s["run"]
-    print(f"\nflight: {r['controller']} on the {r['plant']} plant, {r['clock']}, seed {r['seed']}, "
+    st = f.get("strategy")
+    what = strategy_text(st) if st else f"{r['controller']} on the {r['plant']} plant"
+    print(f"\nflight: {what}, {r['clock']}, seed {r['seed']}, "
           f"{f['flown_s']:.2f} s simulated at {r['speed_sim_per_wall'] or 0:.1f}x real time")
     if "step" in f:
-        st = f["step"]
-        print(f"  straight line: max cross-track {st.get('max_cross_track_m', 0) * 1000:.2f} mm, "
-              f"max vertical {st.get('max_vertical_dev_m', 0) * 1000:.2f} mm")
-        print(f"  along the step: overshoot {st.get('overshoot_m', 0):.3f} m, 95 % at "
-              f"{st.get('t95_s') if st.get('t95_s') is not None else float('nan'):.2f} s after the step")
-        print(f"  at the end: position error {st['final_position_error_m'] * 1000:.2f} mm, "
-              f"yaw error {st['final_yaw_error_rad']:.4f} rad")
+        sp = f["step"]
+        print(f"  step response: overshoot {sp.get('overshoot_m', 0):.3f} m ({sp.get('overshoot_pct', 0):.1f} %), "
+              f"rise (10-90 %) {_s(sp.get('rise_s'))}, 95 % at {_s(sp.get('t95_s'))}, "
+              f"settled (2 %) at {_s(sp.get('settling_s'))} after the step")
+        print(f"  straight line: max cross-track {_ms(sp.get('max_cross_track_m', 0))}, "
+              f"max vertical {_ms(sp.get('max_vertical_dev_m', 0))}")
+        print(f"  at the end: position error {_ms(sp['final_position_error_m'])}, "
+              f"yaw error {sp['final_yaw_error_rad']:.4f} rad")
+    if "side_steps" in f:
+        ss = f["side_steps"]
+        print(f"  {len(ss['steps'])} side steps: max altitude error {_ms(ss['max_alt_err_m'])} "
+              f"(rms {_ms(ss['rms_alt_err_m'])}), max overshoot {ss['max_overshoot_m']:.3f} m, "
+              f"max cross-track {_ms(ss['max_cross_track_m'])}, median settling (2 %) "
+              f"{_s(ss['median_settling_s'])}, {ss['unsettled_steps']} unsettled")
     if "hover" in f:
         h = f["hover"]
         print(f"  hover: max error {h['max_position_error_m'] * 1000:.2f} mm, "
@@ -165,13 +215,26 @@ def print_summary(out: Path, s: dict) -> None:
         wv = f["weave"]
         per = ", ".join(f"{c * 1000:.1f}" for c in wv["per_circuit_m"])
         print(f"  weave: mean error {wv['mean_error_m'] * 1000:.1f} mm from the entry on; per circuit: {per} mm")
-    if "step" not in f and "hover" not in f and "rms_position_error_m" in f:
+    if not any(k in f for k in ("step", "side_steps", "hover", "weave")) and "rms_position_error_m" in f:
         print(f"  tracking: rms error {f['rms_position_error_m'] * 1000:.1f} mm, "
               f"max {f['max_position_error_m'] * 1000:.1f} mm")
+    a, th = f.get("attitude"), f.get("thrust")
+    if a and th:
+        print(f"  attitude: max tilt {a['max_tilt_deg']:.1f} deg at {a['t_max_tilt_s']:.2f} s "
+              f"(tilt_max_deg {a['tilt_max_deg']:g}), max body rate {a['max_body_rate_rad_s']:.2f} rad/s "
+              f"at {a['t_max_body_rate_s']:.2f} s; thrust {th['min_m_s2']:.2f} to {th['max_m_s2']:.2f} m/s^2 "
+              f"(u_min guard {th['u_min_guard_m_s2']:g}, u_max {th['u_max_m_s2']:g})")
+    for a0, b0, why in f.get("guards", {}).get("failsafe", {}).get("intervals", []):
+        end = "to the end" if b0 >= f["flown_s"] else f"back to FLY at {b0:.3f} s"
+        print(f"  failsafe at {a0:.3f} s ({why}), {end}: {b0 - a0:.2f} s")
+    if "link" in f:
+        print(_link_line(f["link"]))
     lat = r["vehicle"].get("tick_lateness_us")
     if lat:
         print(f"  realtime loop: tick lateness median {lat['median']:.0f} us, p99 {lat['p99']:.0f} us, "
               f"max {lat['max']:.0f} us, {r['vehicle']['counters']['late_ticks']} late ticks")
+    if f.get("warning"):
+        print(f"  {f['warning']}")
     print(f"files: {out}/ (vehicle.tlog, offboard.tlog, config.yaml, summary.json"
           f"{', flight.png' if (out / 'flight.png').exists() else ''})")
 

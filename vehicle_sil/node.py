@@ -75,6 +75,11 @@ class Counters:
     watchdog_trips: int = 0
     mode_changes: int = 0
     commands_unsupported: int = 0   # COMMAND_LONG / COMMAND_INT on the link, answered MAV_RESULT_UNSUPPORTED
+    # saturation, per law period: *_entries counts the periods in which it began, *_ticks all periods in it
+    thrust_limit_entries: int = 0   # the thrust command at a limit of the law (0 or control.u_max)
+    thrust_limit_ticks: int = 0
+    mixer_sat_entries: int = 0      # the plant's mixer gave something up (a rotor clipped, yaw scaled)
+    mixer_sat_ticks: int = 0
     by_type: dict = field(default_factory=dict)
 
 
@@ -585,6 +590,10 @@ class VehicleNode:
         jitter = self.jitter_us
         speed = self.speed
         n_ticks = self.n_ticks
+        c = self.c
+        u_max = P.u_max
+        thr_on = False          # the thrust command was at a limit last period
+        sat_on = False          # the mixer saturated last period
         for k in range(n_ticks + 1):
             t_us = k * tick
             self.t_us = t_us
@@ -643,13 +652,28 @@ class VehicleNode:
             u_cmd, alpha_b = control(t_us, R_est, omega_b, q_est, plant, self.u_sat)
             if onboard.mode != mode:
                 self._announce_mode()
+            if 0.0 < u_cmd < u_max:
+                thr_on = False
+            else:
+                c.thrust_limit_ticks += 1
+                if not thr_on:
+                    thr_on = True
+                    c.thrust_limit_entries += 1
             # ---- 5. truth and plant
             p = plant.p_w
             v = plant.v_w
             log(t_us, md_pack(truth_msg(t_us, list(p), list(v), list(plant.q_wb), list(w), plant.u), pack_truth))
             f_ext = disturbance.force_w(t_us * 1e-6, p, v, R_true)
             plant.step(dt, u_cmd, alpha_b, f_ext)
-            self.u_sat = plant.achieved_u if plant.saturated else None
+            if plant.saturated:
+                self.u_sat = plant.achieved_u
+                c.mixer_sat_ticks += 1
+                if not sat_on:
+                    sat_on = True
+                    c.mixer_sat_entries += 1
+            else:
+                self.u_sat = None
+                sat_on = False
         self.wall_end = time.perf_counter()
 
     def _drain_gcs(self) -> None:
@@ -687,7 +711,8 @@ class VehicleNode:
             "clock": self.clock, "sim_s": sim, "wall_s": wall,
             "speed": sim / wall if wall > 0 else None,
             "ticks": self.t_us // self.tick_us,
-            "counters": {k: v for k, v in self.c.__dict__.items()},
+            "counters": {**{k: v for k, v in self.c.__dict__.items() if k != "by_type"},
+                         **self.onboard.counters(), "by_type": self.c.by_type},
             "rejected": self.rx.rejects.as_dict(),
             "uplink": {**self.uplink.stats(), "bytes_per_s": self.uplink.bytes_sent / sim if sim > 0 else None},
             "downlink": {**self.downlink.stats(), "bytes_per_s": self.downlink.bytes_sent / sim if sim > 0 else None},

@@ -123,6 +123,15 @@ class Onboard:
     ``att_law``: the cascaded baselines' attitude law
     (:data:`vehicle_sil.attitude.ATTITUDE_LAWS`), None for feedback
     linearization. ``why`` says why the mode last changed.
+
+    Guard counters (plain integers, read by :meth:`counters`): for the law's
+    tilt guard (body z below ``tilt_max_deg``: the levelling override of
+    :func:`vehicle_sil.law.fl_step`) and its low-thrust guard (``u <= u_min``:
+    the ``1/u`` taken at ``u_min``), how many times each took over
+    (``*_entries``: periods in which it acted after one in which it did not)
+    and for how many law periods (``*_ticks``); the same for the failsafe. The
+    conditions are the law's own, tested in the same order on the same values;
+    the cascade has neither guard.
     """
 
     def __init__(self, P: LawParams, hold_us: int, failsafe: FailsafeGains, yaw0: float,
@@ -144,6 +153,20 @@ class Onboard:
         self.fs_vz = 0.0             # failsafe: IMU-integrated vertical speed since entry
         self.fs_entry = None         # failsafe: when it began (None: not in failsafe)
         self.fs_yaw: Vec3 = (0.0, 0.0, 0.0)  # failsafe: the heading held
+        self.tilt_guard_entries = 0
+        self.tilt_guard_ticks = 0
+        self.low_thrust_entries = 0
+        self.low_thrust_ticks = 0
+        self.failsafe_entries = 0
+        self.failsafe_ticks = 0
+        self._tilt_on = False        # the tilt guard acted last FL period
+        self._low_on = False         # the low-thrust guard acted last FL period
+
+    def counters(self) -> dict:
+        """The guard and failsafe counters (class docstring), as a plain dict."""
+        return {k: getattr(self, k) for k in (
+            "tilt_guard_entries", "tilt_guard_ticks", "low_thrust_entries", "low_thrust_ticks",
+            "failsafe_entries", "failsafe_ticks")}
 
     # ---------------------------------------------------------- commands --
     def _set_mode(self, mode: int, why: str) -> None:
@@ -188,7 +211,9 @@ class Onboard:
             self._set_mode(FAILSAFE, f"no command for {self.gate.hold_us / 1e6:g} s")
         mode = self.mode
         if mode == FAILSAFE:
+            self.failsafe_ticks += 1
             if self.fs_entry is None:
+                self.failsafe_entries += 1
                 self.fs_entry = t_us
                 self.fs_vz = 0.0
                 self.fs_yaw = (math.atan2(R_est[3], R_est[0]), 0.0, 0.0)
@@ -209,5 +234,22 @@ class Onboard:
             self.fs_entry = None
             s_ff = self.s_ff_w
             yaw_ref = self.yaw_ref
+        # the law's guards, counted with its own tests (fl_step: r22 >= cos_tilt_max, u > u_min)
+        if R_est[8] >= P.cos_tilt_max:
+            if self._tilt_on:
+                self._tilt_on = False
+        else:
+            self.tilt_guard_ticks += 1
+            if not self._tilt_on:
+                self._tilt_on = True
+                self.tilt_guard_entries += 1
+        if self.thrust[0] > P.u_min:
+            if self._low_on:
+                self._low_on = False
+        else:
+            self.low_thrust_ticks += 1
+            if not self._low_on:
+                self._low_on = True
+                self.low_thrust_entries += 1
         u_cmd, alpha_b, self.thrust = fl_step(self.thrust, omega_b, R_est, s_ff, yaw_ref, P, u_sat)
         return u_cmd, alpha_b
