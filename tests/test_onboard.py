@@ -205,3 +205,40 @@ def test_fl_fly_uses_the_command():
     u_ref, alpha_ref, _ = fl_step(state0, ZERO, LEVEL, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0), P, None)
     assert (u, alpha) == (u_ref, alpha_ref)
     assert hover_state(P.gravity) == state0
+
+
+# ---------------------------------------------------------- guard counters --
+def _tilted(deg):
+    """A body z tilted ``deg`` about body x (row-major R_wb)."""
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return (1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
+
+
+def test_the_tilt_guard_is_counted_as_the_law_takes_it():
+    """Entries count the periods it took over in, ticks every period it acted;
+    the law's own levelling law is what ran in them."""
+    ob, P = _onboard()
+    tilt_max = math.degrees(math.acos(P.cos_tilt_max))
+    seq = [10, tilt_max + 5, tilt_max + 10, 10, tilt_max + 1, 10]
+    for k, deg in enumerate(seq):
+        R = _tilted(deg)
+        state = ob.thrust
+        _, alpha, _ = fl_step(state, ZERO, R, ZERO, ob.yaw_ref, P)
+        _, got = ob.control(k * 2000, R, ZERO, None, _imu(), None)
+        assert got == alpha
+        if deg > tilt_max:        # the levelling override: k3 times the tilt axis, here about body x
+            assert alpha[0] == pytest.approx(-P.k3 * R[7])
+    assert (ob.tilt_guard_entries, ob.tilt_guard_ticks) == (2, 3)
+    assert (ob.low_thrust_entries, ob.low_thrust_ticks) == (0, 0)
+
+
+def test_the_low_thrust_guard_and_the_failsafe_are_counted():
+    ob, P = _onboard()
+    ob.thrust = ob.thrust._replace(u=P.u_min, u_des=P.u_min)      # at u_min: the guard takes 1/u_min
+    ob.control(0, LEVEL, ZERO, None, _imu(), None)
+    assert (ob.low_thrust_entries, ob.low_thrust_ticks) == (1, 1)
+    ob.ground_lost("test")
+    for k in range(1, 4):
+        ob.control(k * 2000, LEVEL, ZERO, None, _imu(), None)
+    assert (ob.failsafe_entries, ob.failsafe_ticks) == (1, 3)
+    assert ob.counters()["failsafe_ticks"] == 3 and set(ob.counters()) >= {"tilt_guard_entries", "low_thrust_ticks"}

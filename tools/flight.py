@@ -157,6 +157,10 @@ def _s(x) -> str:
     return f"{x:.2f} s" if x is not None else "never"
 
 
+_CAUSES = {"random": "at random", "burst": "in bursts", "trace": "by the trace", "blackout": "in blackouts",
+           "queue": "to a full send queue"}
+
+
 def _link_line(link: dict) -> str:
     """``link: uplink lost 162 of 555 (29.2 %: burst 162), ...`` or that nothing went wrong."""
     parts = []
@@ -166,7 +170,7 @@ def _link_line(link: dict) -> str:
             continue
         bits = []
         if x["lost"]:
-            causes = ", ".join(f"{k} {v}" for k, v in x["lost_by_cause"].items())
+            causes = ", ".join(f"{v} {_CAUSES.get(k, k)}" for k, v in x["lost_by_cause"].items())
             bits.append(f"lost {x['lost']} of {x['sent']} ({x['lost_pct']:.1f} %: {causes})")
         for key, what in (("duplicated", "duplicated"), ("corrupted", "corrupted"),
                           ("commands_too_old", "commands too late (older than command_hold_s)"),

@@ -712,8 +712,8 @@ def _error_panel(ax, tr: Truth, cfg, kind) -> None:
     if kind in ("step", "side_steps"):
         p0, p1 = traj.start[:3], traj.target[:3]
         _, cross, vert = line_coordinates(tr.p_w, p0, p1)
-        ax.plot(tr.t, cross * 1000, color="tab:blue", lw=0.9, label="across the line, horizontal")
-        ax.plot(tr.t, vert * 1000, color="tab:orange", lw=0.9, label="across the line, vertical")
+        ax.plot(tr.t, cross * 1000, color="tab:blue", lw=0.9, label="off the line, horizontal (mm)")
+        ax.plot(tr.t, vert * 1000, color="tab:orange", lw=0.9, label="off the line, vertical (mm)")
         ax.set_ylabel("deviation from the line (mm)")
         from offboard.trajectory import make_trajectory
         traj_o = make_trajectory(traj)
@@ -726,8 +726,8 @@ def _error_panel(ax, tr: Truth, cfg, kind) -> None:
         ax2.grid(False)
         h1, l1 = ax.get_legend_handles_labels()
         h2, l2 = ax2.get_legend_handles_labels()
-        ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper right")
-        ax.set_title("step response: deviation from the line, distance to go", fontsize=9)
+        ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncols=2,
+                  frameon=False, title="step response", title_fontsize=8)
         return
     from offboard.trajectory import make_trajectory
     traj_o = make_trajectory(traj)
