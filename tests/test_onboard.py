@@ -241,4 +241,5 @@ def test_the_low_thrust_guard_and_the_failsafe_are_counted():
     for k in range(1, 4):
         ob.control(k * 2000, LEVEL, ZERO, None, _imu(), None)
     assert (ob.failsafe_entries, ob.failsafe_ticks) == (1, 3)
-    assert ob.counters()["failsafe_ticks"] == 3 and set(ob.counters()) >= {"tilt_guard_entries", "low_thrust_ticks"}
+    assert ob.counters()["failsafe_ticks"] == 3
+    assert set(ob.counters()) >= {"tilt_guard_entries", "low_thrust_ticks"}

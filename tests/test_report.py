@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from configs.schema import load_config
-from tools.report import Truth, step_response, strategy_of, warning_line
+from tools.report import step_response, strategy_of, warning_line
 
 
 def _fly(tmp_path, name, *args):
@@ -24,7 +24,8 @@ def _fly(tmp_path, name, *args):
     return out, p.stdout, json.loads((out / "summary.json").read_text())
 
 
-# the issue's violent step: z = 1 to (2, 1, 2, 1.57), 40 ms links each way; the tilt passes tilt_max_deg at ~1.8 s
+# the issue's violent step: z = 1 to (2, 1, 2, 1.57), 40 ms links each way;
+# the tilt passes tilt_max_deg at ~1.8 s
 VIOLENT = ["r1_step", "--set", "trajectory.start=[0,0,1,0]", "--set", "trajectory.target=[2,1,2,1.57]",
            "--uplink-latency-ms", "40", "--downlink-latency-ms", "40", "--duration", "3"]
 
@@ -88,7 +89,8 @@ def test_r3_weave_with_one_trial_works_and_says_nothing_converged(tmp_path):
     assert "Warning" not in p.stderr, p.stderr
     assert "converged" not in p.stdout.replace("not converged", "").replace("nothing converged", "")
     assert "trial 1 only, not converged" in p.stdout
-    assert re.search(r"fl\+issgpr vs fl\+l1 over trial 1 only, not converged: \d+\.\d % (lower|higher)\n", p.stdout)
+    assert re.search(r"fl\+issgpr vs fl\+l1 over trial 1 only, not converged: \d+\.\d % (lower|higher)\n",
+                     p.stdout)
     s = json.loads((tmp_path / "summary.json").read_text())["per_seed"]["seed1"]
     assert "converged" not in s and s["score_of"] == "trial 1 only, not converged"
     for png in ("weave_error.png", "weave_per_circuit.png", "weave_disturbance.png"):
@@ -124,3 +126,19 @@ def test_strategy_labels_and_the_warning_line():
     assert "the mixer saturated 2 times (0.80 s)" in w and w.endswith("failsafe 1 time (0.50 s)")
     assert "low-thrust" not in w
     assert warning_line({"guards": {}, "attitude": {"max_tilt_deg": 10.0, "tilt_max_deg": 70.0}}) is None
+
+
+def test_the_measured_disturbance_is_the_learners_target():
+    """The figure's measured disturbance is what the learner trains on
+    (tools.learner_targets.pairs, kind velocity), on made-up ground series."""
+    from tools.learner_targets import pairs
+    from tools.report import measured_disturbance
+    rng = np.random.default_rng(3)
+    n = 200
+    t = np.arange(n) * 0.01
+    s = {"t": t, "p": rng.normal(size=(n, 3)), "v": rng.normal(size=(n, 3)), "psi": rng.normal(size=n),
+         "z": rng.normal(size=(n, 3)), "u": 9.8 + rng.normal(size=n)}
+    g = np.array([0.0, 0.0, -9.81])
+    _, Y, T = pairs(s, "velocity", 0.05, g, yaw=False)
+    tm, ym = measured_disturbance(s, 0.05, g)
+    assert np.array_equal(tm, T) and np.allclose(ym, Y, rtol=1e-12, atol=1e-12)

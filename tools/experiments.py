@@ -13,7 +13,7 @@ import numpy as np
 
 from configs.schema import load_config, merge_overrides
 from tools.flight import fly
-from tools.report import load_truth, side_step_metrics, step_metrics  # noqa: F401 (side_step_metrics: R2's, here since it began)
+from tools.report import load_truth, side_step_metrics, step_metrics
 
 # the paper's colours (Fig. 2: cascaded blue, reduced orange, FL green)
 COLOURS = {"so3": "tab:blue", "reduced": "tab:orange", "fl": "tab:green"}
@@ -60,9 +60,9 @@ def print_r1(summary: dict, out: Path) -> None:
         t95 = f"{r['t95_s']:.2f}" if r["t95_s"] is not None else "-"
         print(f"{ctl:<10} {r['max_dev_x_m'] * 1000:12.1f} {r['max_dev_z_m'] * 1000:12.1f} {t95:>7} "
               f"{r['overshoot_pct']:12.1f}")
-    print("  max |dx|, max |dz|: the largest deviation from the straight line along world x and z (mm); "
-          "t95: time from the step\n  until 95 % of the way along the line (s); overshoot: the largest travel "
-          "past the target along the line, % of the step length")
+    print("  max |dx|, max |dz|: the largest deviation from the straight line along world x and z (mm)\n"
+          "  t95: the time from the step until 95 % of the way along the line (s)\n"
+          "  overshoot: the largest travel past the target along the line, % of the step length")
     print(f"files: {out}/ (summary.json, r1.png, and a run folder per controller with its flight.png)")
 
 
@@ -148,11 +148,13 @@ def print_r2(summary: dict, out: Path) -> None:
             red = r["alt_err_reduction_vs_nodelay"]
             print(f"  {name:<11} {r['max_alt_err_m'] * 1000:15.2f} {r['rms_alt_err_m'] * 1000:15.2f} "
                   f"{st:>11} {red:10.1f}x")
-    print("  max / rms alt err: the altitude error over each step's window (mm), the largest of all steps / the RMS "
-          "over all;\n  settling s: the median over the steps of the time from a step until the vehicle stays within "
-          "2 % of the step\n  length of the new target; vs nodelay: fl-nodelay's max alt err divided by this "
-          "row's (how many times smaller)")
-    print(f"files: {out}/ (summary.json, r2.png, and a run folder per plant and configuration with its flight.png)")
+    print("  max / rms alt err: the altitude error over each step's window (mm), the largest of all steps / "
+          "the RMS over all\n"
+          "  settling s: the median over the steps of the time from a step until the vehicle stays\n"
+          "    within 2 % of the step length of the new target\n"
+          "  vs nodelay: fl-nodelay's max alt err divided by this row's (how many times smaller)")
+    print(f"files: {out}/ (summary.json, r2.png, and a run folder per plant and configuration "
+          f"with its flight.png)")
 
 
 def plot_r2(out: Path, png: Path, summary: dict) -> None:
@@ -213,24 +215,22 @@ def run_link_sweep(out: Path, overrides: dict, latencies=SWEEP_LATENCY_MS, losse
             dev = max(st["max_cross_track_m"], st["max_vertical_dev_m"])
             final = st["final_position_error_m"]
             cell = {"max_line_dev_m": dev, "overshoot_m": st["overshoot_m"]}
-            broke = failsafe or final > 0.1 or dev > 0.1
+            why = [w for w, hit in (("failsafe", failsafe), ("ended > 0.1 m from the target", final > 0.1),
+                                    ("left the line by > 0.1 m", dev > 0.1)) if hit]
         else:
             tr = load_truth(out / name / "vehicle.tlog")
             cfg = load_config(out / name / "config.yaml")
             err = np.linalg.norm(tr.p_w - np.asarray(cfg.trajectory.start[:3]), axis=1)
             final = float(err[-1])
             cell = {"rms_error_m": float(np.sqrt(np.mean(err ** 2))), "max_error_m": float(err.max())}
-            broke = failsafe or final > 0.1
+            why = [w for w, hit in (("failsafe", failsafe),
+                                    ("ended > 0.1 m from the hover point", final > 0.1)) if hit]
         cells.append({"scenario": sc, "latency_ms": lat, "loss": loss, **cell, "final_position_error_m": final,
-                      "failsafe": failsafe, "broke_down": broke, "run": name})
+                      "failsafe": failsafe, "broke_down": bool(why), "broke_down_because": why, "run": name})
     summary = {"experiment": "link-sweep", "clock": clock, "cells": cells}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     plot_link_sweep(summary, out / "link_sweep.png", latencies, losses)
     return summary
-
-
-BROKE_DOWN = ("x: broke down, i.e. the failsafe engaged (no valid command for command_hold_s), or the vehicle ended "
-              "more than 0.1 m from its target,\n   or (the step) it left the straight line by more than 0.1 m")
 
 
 def print_link_sweep(summary: dict, out: Path) -> None:
@@ -240,11 +240,17 @@ def print_link_sweep(summary: dict, out: Path) -> None:
     for sc, what, fmt, legend in (
             ("r1_step", "R1 step: max deviation from the line / final position error (mm)",
              lambda c: f"{c['max_line_dev_m'] * 1000:.1f}/{c['final_position_error_m'] * 1000:.1f}",
-             "max deviation: the largest distance from the straight start-target line, horizontal or vertical; "
-             "final: the distance\n   from the target at the end"),
+             ["max deviation: the largest distance from the straight start-target line, horizontal or "
+              "vertical",
+              "final: the distance from the target at the end of the flight",
+              "x: broke down: the failsafe engaged (no valid command for command_hold_s), or the vehicle "
+              "ended",
+              "   more than 0.1 m from its target, or it left the straight line by more than 0.1 m"]),
             ("wind_hover", "hover in steady wind, L1 compensating: rms / final position error (mm)",
              lambda c: f"{c['rms_error_m'] * 1000:.0f}/{c['final_position_error_m'] * 1000:.0f}",
-             "rms: the RMS distance from the hover point over the flight; final: the distance at the end")):
+             ["rms: the RMS distance from the hover point over the flight; final: the distance at its end",
+              "x: broke down: the failsafe engaged (no valid command for command_hold_s), or the vehicle "
+              "ended", "   more than 0.1 m from the hover point"])):
         print(f"\nlink sweep, {what}; latency and loss each way (x: broke down)")
         print(f"{'latency':>9} " + " ".join(f"{'loss ' + format(l * 100, 'g') + '%':>16}" for l in losses))
         for lat in lats:
@@ -253,8 +259,9 @@ def print_link_sweep(summary: dict, out: Path) -> None:
                 c = next(c for c in cells if c["scenario"] == sc and c["latency_ms"] == lat and c["loss"] == l)
                 row.append(f"{fmt(c) + (' x' if c['broke_down'] else ''):>16}")
             print(f"{lat:>7g}ms " + " ".join(row))
-        print(f"  {legend}\n  latency: one way, each direction; loss: the probability each packet is lost, each direction")
-        print(f"  {BROKE_DOWN}")
+        for line in legend + ["latency: one way, in each direction; loss: the chance each packet is lost, "
+                              "in each direction"]:
+            print(f"  {line}")
     print(f"files: {out}/ (summary.json, link_sweep.png, and a run folder per cell with its flight.png)")
 
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from configs.schema import load_config, merge_overrides
 from tools.flight import fly
-from tools.report import disturbance_series, load_truth, weave_error  # noqa: F401 (disturbance_series: was here)
+from tools.report import disturbance_series, load_truth, weave_error
 
 WEAVE_STRATEGIES = ("fl", "fl+l1", "pd+issgpr", "fl+issgpr")
 YAW_STRATEGIES = ("fl", "fl+l1", "fl+issgpr-nodyn", "fl+issgpr")
@@ -145,7 +145,8 @@ def print_r3(summary: dict, out: Path) -> None:
     unit = "mean position error (mm)" if kind == "r3-weave" else "mean speed (mm/s)"
     first = next(iter(summary["per_seed"].values()), {})
     n = len(next(iter(first.get("per_trial", {}).values()), []))
-    head = "converged = mean of trials 2 on" if n > 1 else "one trial: nothing converged, the figures are trial 1's"
+    head = ("converged = mean of trials 2 on" if n > 1
+            else "one trial: nothing converged, the figures are trial 1's")
     print(f"\n{kind}: {unit}, per trial; {head}")
     for seed, d in summary["per_seed"].items():
         print(f"{seed}:")
@@ -162,11 +163,12 @@ def print_r3(summary: dict, out: Path) -> None:
         if "ordering_holds" in d:
             print(f"  fl+issgpr < fl+issgpr-nodyn < fl+l1: {'holds' if d['ordering_holds'] else 'does not hold'}")
     if kind == "r3-weave":
-        print("  trial k: the strategy's mean distance from the weave reference over trial k, from the entry on "
-              "(mm); each trial\n  starts from the model the previous one saved")
+        print("  trial k: the strategy's mean distance from the weave reference over trial k, from the entry "
+              "on (mm);\n  each trial starts from the model the previous one saved")
     else:
-        print("  trial k: the strategy's mean speed while yawing in place over trial k, from the start of the yaw "
-              "ramp to its end\n  (mm/s; the reference holds still, so any speed is the wind's push not compensated)")
+        print("  trial k: the strategy's mean speed while yawing in place over trial k, from the start "
+              "of the yaw ramp\n  to its end (mm/s; the reference holds still, so any speed is the wind's "
+              "push not compensated)")
     if n > 1:
         print("  converged: the mean of trials 2 on (trial 1 learns from an empty model)")
     print(f"files: {out}/ (summary.json, figures, seed<S>/<strategy>/trial<k>/ with their flight.png)")
@@ -348,7 +350,8 @@ def plot_sweep(out: Path, summary: dict) -> Path:
 
 def print_sweep(s: dict, out: Path) -> None:
     seeds = ", ".join(str(x) for x in s["seeds"])
-    of = "converged figures (trials 2 on)" if s["trials"] > 1 else "trial 1 figures (one trial: not converged)"
+    of = ("converged figures (trials 2 on)" if s["trials"] > 1
+          else "trial 1 figures (one trial: not converged)")
     print(f"\nr3-sweep over {s['what']} (seeds {seeds}: the mean of their {of}; {s['trials']} trial(s))")
     print(f"{'value':>8} {'weave l1 mm':>12} {'weave ml mm':>12} {'weave cut':>10} {'yaw l1 mm/s':>12} "
           f"{'yaw ml mm/s':>12} {'yaw cut':>8}")
@@ -361,7 +364,7 @@ def print_sweep(s: dict, out: Path) -> None:
             per = "  ".join(f"{sd}: weave {w['per_seed'][sd]['reduction_vs_l1'] * 100:.1f} %, "
                             f"yaw {y['per_seed'][sd]['reduction_vs_l1'] * 100:.1f} %" for sd in w["per_seed"])
             print(f"{'':>8}   per seed: {per}")
-    print("  weave l1 / ml: fl+l1's / fl+issgpr's mean position error on the weave (mm); yaw l1 / ml: their mean "
-          "speed while\n  yawing in place (mm/s); cut: 1 - ml / l1, how much lower fl+issgpr's figure is than "
-          "fl+l1's (negative: higher)")
+    print("  weave l1 / ml: fl+l1's / fl+issgpr's mean position error on the weave (mm)\n"
+          "  yaw l1 / ml: their mean speed while yawing in place (mm/s)\n"
+          "  cut: 1 - ml / l1, how much lower fl+issgpr's figure is than fl+l1's (negative: higher)")
     print(f"files: {out}/sweep_{s['what']}.json, sweep_{s['what']}.png")

@@ -128,7 +128,8 @@ def step_response(t: np.ndarray, p_w: np.ndarray, p0, p1, t0: float, settle_frac
     the largest horizontal and vertical deviation from the line."""
     L = float(np.linalg.norm(np.asarray(p1, float) - np.asarray(p0, float)))
     along, cross, vert = line_coordinates(p_w, p0, p1)
-    out = {"max_cross_track_m": float(np.max(np.abs(cross))), "max_vertical_dev_m": float(np.max(np.abs(vert))),
+    out = {"max_cross_track_m": float(np.max(np.abs(cross))),
+           "max_vertical_dev_m": float(np.max(np.abs(vert))),
            "overshoot_m": float(max(0.0, np.max(along) - L)),
            "overshoot_pct": float(max(0.0, np.max(along) - L) / L * 100) if L > 0 else 0.0}
 
@@ -326,7 +327,8 @@ def failsafe_intervals(vlog: VehicleLog) -> list:
         on = st.mode == 2
         edges = np.diff(np.concatenate(([0], on.astype(int), [0])))
         for a, b in zip(np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]):
-            out.append([float(st.t[a]), float(st.t[b]) if b < st.t.size else t_end, "(from FL_VEHICLE_STATE)"])
+            out.append([float(st.t[a]), float(st.t[b]) if b < st.t.size else t_end,
+                        "(from FL_VEHICLE_STATE)"])
     return out
 
 
@@ -348,9 +350,9 @@ def strategy_of(cfg) -> dict:
         if cfg.compensation == "none":
             label = cfg.controller
         else:
+            own = f"{cfg.controller}+{cfg.compensation}" + ("" if cfg.disturbance_dynamics else "-nodyn")
             label = next((n for n, keys in STRATEGIES.items()
-                          if all(getattr(cfg, k) == v for k, v in keys.items())),
-                         f"{cfg.controller}+{cfg.compensation}" + ("" if cfg.disturbance_dynamics else "-nodyn"))
+                          if all(getattr(cfg, k) == v for k, v in keys.items())), own)
     return {"strategy": label, "controller": cfg.controller, "compensation": cfg.compensation,
             "disturbance_dynamics": bool(cfg.disturbance_dynamics) if cfg.compensation != "none" else None,
             "plant": cfg.plant}
@@ -452,13 +454,15 @@ def warning_line(figs: dict) -> str | None:
     if g.get("tilt_guard", {}).get("entries"):
         x = g["tilt_guard"]
         parts.append(f"the tilt guard acted {_times(x['entries'])} ({x['s']:.2f} s; tilt up to "
-                     f"{att.get('max_tilt_deg', float('nan')):.0f} deg, tilt_max_deg {att.get('tilt_max_deg', 0):g})")
+                     f"{att.get('max_tilt_deg', float('nan')):.0f} deg, "
+                     f"tilt_max_deg {att.get('tilt_max_deg', 0):g})")
     elif att and att["max_tilt_deg"] > att["tilt_max_deg"]:
-        parts.append(f"the tilt reached {att['max_tilt_deg']:.0f} deg, past tilt_max_deg {att['tilt_max_deg']:g}")
+        parts.append(f"the tilt reached {att['max_tilt_deg']:.0f} deg, "
+                     f"past tilt_max_deg {att['tilt_max_deg']:g}")
     th = figs.get("thrust", {})
-    for key, what in (("low_thrust_guard", f"the low-thrust guard (u <= u_min = {th.get('u_min_guard_m_s2', 0):g} "
-                                           f"m/s^2) acted"),
-                      ("thrust_limit", f"the thrust command sat at 0 or u_max = {th.get('u_max_m_s2', 0):g} m/s^2"),
+    u_min, u_max = th.get("u_min_guard_m_s2", 0), th.get("u_max_m_s2", 0)
+    for key, what in (("low_thrust_guard", f"the low-thrust guard (u <= u_min = {u_min:g} m/s^2) acted"),
+                      ("thrust_limit", f"the thrust command sat at 0 or u_max = {u_max:g} m/s^2"),
                       ("mixer_saturation", "the mixer saturated"),
                       ("failsafe", "failsafe")):
         x = g.get(key, {})
@@ -474,7 +478,7 @@ def _read_json(path: Path) -> dict | None:
         return None
 
 
-SMOOTH_KINDS = ("hover", "weave", "yaw_in_place")       # references without jumps: tracking error means something
+SMOOTH_KINDS = ("hover", "weave", "yaw_in_place")       # no jumps: an error against them means something
 
 
 def summarize(run_dir: Path, cfg, vstats: dict | None = None, gstats: dict | None = None,
@@ -518,20 +522,38 @@ def summarize(run_dir: Path, cfg, vstats: dict | None = None, gstats: dict | Non
     return out
 
 
+def measured_disturbance(s: dict, dT: float, g_w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The acceleration error the ground could measure, as its learner's
+    training target (``tools.learner_targets.pairs``, kind ``velocity``, whose
+    targets these are): over each pair interval ``dT`` (a whole number of pose
+    periods), ``(v_t - v_{t-dT}) / dT - mean(u z + g over [t-dT, t))``, from
+    :func:`load_ground_series` ``s``; ``(t, y)``, ``y`` (n, 3) m/s^2 world ENU."""
+    t = s["t"]
+    if len(t) < 2:
+        return np.zeros(0), np.zeros((0, 3))
+    h = float(np.median(np.diff(t)))
+    n = max(1, int(round(dT / h)))
+    if len(t) <= n:
+        return np.zeros(0), np.zeros((0, 3))
+    acc = s["u"][:, None] * s["z"] + g_w
+    c = np.vstack((np.zeros((1, 3)), np.cumsum(acc, axis=0)))
+    mean_acc = (c[n:len(t)] - c[:len(t) - n]) / n                  # mean of acc[j:i], j = i - n
+    y = (s["v"][n:] - s["v"][:-n]) / (t[n:] - t[:-n])[:, None] - mean_acc
+    return t[n:], y
+
+
 def disturbance_series(run: Path, cfg=None) -> dict:
     """From the ground's log: the measured acceleration error (the learner's
-    training target ``(v_t - v_{t-dT}) / dT - (u z + g)`` with the run's
-    ``learner.dT``, before any model; ``tools.learner_targets.pairs``) and the
-    ``f_e`` the ground sent (FL_DISTURBANCE), world ENU; column 0 the time (s)."""
+    training target with the run's ``learner.dT``, before any model;
+    :func:`measured_disturbance`) and the ``f_e`` the ground sent
+    (FL_DISTURBANCE), world ENU; column 0 the time (s)."""
     from configs.schema import load_config
-    from tools.learner_targets import pairs
     cfg = cfg or load_config(run / "config.yaml")
     g = np.array([0.0, 0.0, -cfg.control.gravity])
-    _, y, t = pairs(load_ground_series(run), "velocity", cfg.learner.dT, g, yaw=False)
+    t, y = measured_disturbance(load_ground_series(run), cfg.learner.dT, g)
     fe = [(m.time_usec * 1e-6, *m.f_e) for _, m in read_tlog(run / "offboard.tlog")
           if m.get_type() == "FL_DISTURBANCE"]
-    return {"measured": np.column_stack((np.asarray(t, float).reshape(-1), np.asarray(y, float).reshape(-1, 3))),
-            "f_e": np.array(fe, float).reshape(-1, 4)}
+    return {"measured": np.column_stack((t, y)), "f_e": np.array(fe, float).reshape(-1, 4)}
 
 
 # -------------------------------------------------------------------------- the figure ---
@@ -617,7 +639,8 @@ def plot_flight(run_dir: Path, out_png: Path, title: str = "", cfg=None, vlog: V
         if tg is not None:
             ref_yaw = np.unwrap(tg.yaw)
             i = np.clip(np.searchsorted(tg.t, t, side="right") - 1, 0, len(tg.t) - 1)
-            ax.plot(t, ref_yaw[i] + wrap(tr.yaw - ref_yaw[i]), color="tab:green")   # the heading, by the reference's turn
+            # the heading, counted in the reference's turns
+            ax.plot(t, ref_yaw[i] + wrap(tr.yaw - ref_yaw[i]), color="tab:green")
             ax.step(tg.t, ref_yaw, where="post", color="k", ls="--", lw=1)
         else:
             ax.plot(t, np.unwrap(tr.yaw), color="tab:green")
@@ -633,8 +656,9 @@ def plot_flight(run_dir: Path, out_png: Path, title: str = "", cfg=None, vlog: V
         ax.plot(t, pitch, color="tab:orange", lw=0.8, label="pitch")
         ax.plot(t, tilt, color="k", lw=1.2, label="tilt")
         if cfg is not None:
-            _limit(ax, cfg.control.tilt_max_deg, min(float(roll.min()), float(pitch.min()), 0.0), float(tilt.max()),
-                   f"tilt_max_deg {cfg.control.tilt_max_deg:g}")
+            lo = min(float(roll.min()), float(pitch.min()), 0.0)
+            tm = cfg.control.tilt_max_deg
+            _limit(ax, tm, lo, float(tilt.max()), f"tilt_max_deg {tm:g}")
         ax.set_ylabel("attitude (deg)")
         ax.legend(fontsize=7, loc="best")
         ax = axs[2, 1]
@@ -663,7 +687,8 @@ def plot_flight(run_dir: Path, out_png: Path, title: str = "", cfg=None, vlog: V
                 if m.size:
                     ax.plot(m[:, 0], m[:, k + 1], color="0.6", lw=0.4, alpha=0.7,
                             label=f"measured (velocity difference over learner.dT {cfg.learner.dT:g} s)")
-                    n = max(1, int(round(0.1 / max(float(np.median(np.diff(m[:, 0]))), 1e-6)))) if len(m) > 1 else 1
+                    h = float(np.median(np.diff(m[:, 0]))) if len(m) > 1 else 0.1
+                    n = max(1, int(round(0.1 / max(h, 1e-6))))
                     if len(m) > n:
                         ax.plot(m[:, 0], np.convolve(m[:, k + 1], np.ones(n) / n, mode="same"), color="k",
                                 lw=0.9, label="measured, 0.1 s mean")
