@@ -14,7 +14,7 @@ import numpy as np
 
 from configs.schema import load_config, merge_overrides
 from tools.flight import fly
-from tools.report import disturbance_series, load_truth, weave_error
+from tools.report import disturbance_series, load_truth, weave_error, yaw_window
 
 WEAVE_STRATEGIES = ("fl", "fl+l1", "pd+issgpr", "fl+issgpr")
 YAW_STRATEGIES = ("fl", "fl+l1", "fl+issgpr-nodyn", "fl+issgpr")
@@ -45,8 +45,7 @@ def yaw_metrics(run: Path) -> dict:
     cfg = load_config(run / "config.yaml")
     tr = load_truth(run / "vehicle.tlog")
     tj = cfg.trajectory
-    t_end = tj.at + 2 * np.pi * tj.turns / np.radians(abs(tj.yaw_rate_deg_s)) + tj.ramp
-    on = (tr.t >= tj.at) & (tr.t <= t_end)
+    on = yaw_window(tr, tj)
     speed = np.linalg.norm(tr.v_w, axis=1)
     pos = np.linalg.norm(tr.p_w - np.asarray(tj.start[:3]), axis=1)
     return {"mean_speed_m_s": float(speed[on].mean()), "mean_position_error_m": float(pos[on].mean()),

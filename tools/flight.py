@@ -220,7 +220,12 @@ def print_summary(out: Path, s: dict) -> None:
         wv = f["weave"]
         per = ", ".join(f"{c * 1000:.1f}" for c in wv["per_circuit_m"])
         print(f"  weave: mean error {wv['mean_error_m'] * 1000:.1f} mm from the entry on; per circuit: {per} mm")
-    if not any(k in f for k in ("step", "side_steps", "hover", "weave")) and "rms_position_error_m" in f:
+    if "yaw_in_place" in f and f["yaw_in_place"]["mean_speed_m_s"] is not None:
+        y = f["yaw_in_place"]
+        print(f"  yaw in place: mean speed {y['mean_speed_m_s'] * 1000:.1f} mm/s and mean distance from "
+              f"the point {_ms(y['mean_position_error_m'])} while turning")
+    own = ("step", "side_steps", "hover", "weave", "yaw_in_place")        # kinds with their own line
+    if not any(k in f for k in own) and "rms_position_error_m" in f:
         print(f"  tracking: rms error {f['rms_position_error_m'] * 1000:.1f} mm, "
               f"max {f['max_position_error_m'] * 1000:.1f} mm")
     a, th = f.get("attitude"), f.get("thrust")

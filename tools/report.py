@@ -471,6 +471,12 @@ def warning_line(figs: dict) -> str | None:
     return "warning: " + ", ".join(parts) if parts else None
 
 
+def yaw_window(tr: Truth, traj) -> np.ndarray:
+    """The samples of a yaw_in_place flight from the start of its yaw ramp to its end (R3's yaw metric)."""
+    t_end = traj.at + 2 * np.pi * traj.turns / np.radians(abs(traj.yaw_rate_deg_s)) + traj.ramp
+    return (tr.t >= traj.at) & (tr.t <= t_end)
+
+
 def _read_json(path: Path) -> dict | None:
     try:
         return json.loads(path.read_text())
@@ -511,6 +517,12 @@ def summarize(run_dir: Path, cfg, vstats: dict | None = None, gstats: dict | Non
     elif traj.kind == "weave":
         err, on, per = weave_error(tr, traj)
         out["weave"] = {"mean_error_m": float(err[on].mean()) if on.any() else None, "per_circuit_m": per}
+    elif traj.kind == "yaw_in_place":
+        on = yaw_window(tr, traj)
+        speed = np.linalg.norm(tr.v_w, axis=1)
+        pos = np.linalg.norm(tr.p_w - np.asarray(traj.start[:3]), axis=1)
+        out["yaw_in_place"] = {"mean_speed_m_s": float(speed[on].mean()) if on.any() else None,
+                               "mean_position_error_m": float(pos[on].mean()) if on.any() else None}
     out["attitude"] = attitude_figures(tr, cfg)
     out["thrust"] = thrust_figures(vlog, cfg)
     out["guards"] = guard_figures(vstats, cfg)
