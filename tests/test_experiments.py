@@ -42,6 +42,11 @@ def test_r1_writes_its_folders_table_and_figure(r1):
         assert load_config(out / ctl / "config.yaml").controller == ctl
     assert (out / "r1.png").stat().st_size > 10000
     assert "so3" in stdout and "max |dx| mm" in stdout
+    for ctl in ("fl", "so3", "reduced"):                 # every run folder has its own figure
+        assert (out / ctl / "flight.png").stat().st_size > 10000
+    # every column is explained under the table
+    assert "max |dx|, max |dz|: the largest deviation" in stdout and "t95: the time from the step" in stdout
+    assert "overshoot: the largest travel past the target" in stdout
 
 
 def test_r2_delay_model_cuts_altitude_error(tmp_path):

@@ -124,7 +124,8 @@ def run_r2(out: Path, plants: list[str], overrides: dict, plant_tau: float,
     cfg = load_config(out / plants[0] / R2_CONFIGS[0][0] / "config.yaml")
     rotor_rate = 1.0 / cfg.vehicle.rotor_time_constant
     summary = {"experiment": "r2", "seed": cfg.seed, "clock": clock,
-               "plant_lag_1_s": {"ideal": plant_tau, "rotors": rotor_rate},
+               "plant_lag_1_s": {"ideal": plant_tau, "rotors": rotor_rate}, "steps": cfg.trajectory.count,
+               "step_m": float(np.linalg.norm(np.subtract(cfg.trajectory.target[:3], cfg.trajectory.start[:3]))),
                "results": res}
     for plant, cfgs in res.items():
         base = cfgs["fl-nodelay"]["max_alt_err_m"]
@@ -136,7 +137,8 @@ def run_r2(out: Path, plants: list[str], overrides: dict, plant_tau: float,
 
 
 def print_r2(summary: dict, out: Path) -> None:
-    print("\nR2: ten 3 m sideways steps, FL with and without the thrust delay model")
+    n, L = summary.get("steps", 10), summary.get("step_m", 3.0)
+    print(f"\nR2: {n} {L:g} m sideways steps, FL with and without the thrust delay model")
     for plant, cfgs in summary["results"].items():
         lag = summary["plant_lag_1_s"][plant]
         what = (f"thrust lag tau = {lag:g} 1/s" if plant == "ideal"
