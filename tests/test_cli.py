@@ -186,10 +186,12 @@ def check_interrupted(prog, code, err, what, delay=None):
     assert "Traceback" not in err, f"{what}:\n{err}"
     assert code == 130, f"{what}: exit {code}\n{err}"
     said = [l for l in lines if "interrupted" in l]
-    assert said and said[-1].startswith(f"{prog}: interrupted"), f"{what}:\n{err}"
+    assert len(said) == 1 and said[0].startswith(f"{prog}: interrupted"), f"{what}:\n{err}"
     if prog != "quadfl":
-        # one line: the process's own (a flight's children add theirs, see below)
-        assert lines == said[-1:], f"{what}:\n{err}"
+        # one line: the process's own, after the ground's 'waiting for' line if it got that far
+        # (a flight prints its progress before it, see below)
+        assert [l for l in lines if not l.startswith("offboard: waiting for the vehicle at ")] == said, \
+            f"{what}:\n{err}"
 
 
 @pytest.mark.parametrize("style", ["python -m", "console script"])
@@ -216,8 +218,9 @@ def test_ctrl_c_of_a_waiting_process_is_one_line(prog, tmp_path):
 
 def test_ctrl_c_of_a_flight_ends_with_quadfl_interrupted(tmp_path):
     """``quadfl fly`` mid-flight: no traceback from any of the three processes,
-    and the last line is quadfl's. (The two children's own lines, ``...:
-    interrupted; logs are complete``, are forwarded by tools/flight.py.)"""
+    and one 'interrupted' line, quadfl's. (The two children's own lines,
+    ``...: interrupted; logs are complete``, repeat it: tools/flight.py keeps
+    them out of the terminal.)"""
     args = commands(tmp_path)["quadfl"]
     for delay in (1.2, 2.0):
         code, err = interrupt([PY, "-m", "tools.quadfl", *args[:-1], str(tmp_path / f"run{delay}")], delay)

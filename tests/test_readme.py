@@ -27,6 +27,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
 MARKERS = {"slow", "terminal 1", "terminal 2"}
+EXAMPLE_PORT = "14560"          # the two-terminal example's port in README.md
 OURS = {"quadfl", "vehicle-sil", "offboard"}
 
 
@@ -83,7 +84,19 @@ def test_readme_markers_and_slow_lines_parse():
             assert (REPO / words[1]).is_file(), f"README.md:{n}: no {words[1]}"
 
 
-def script(lines: list[tuple[int, str]]) -> str:
+def free_port() -> int:
+    """A UDP port the OS says is free now (bound to port 0, read back, closed)."""
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def script(lines: list[tuple[int, str]], port: int) -> str:
+    """The README's lines as one shell script. The two-terminal pair's fixed
+    example port becomes a free one; the first terminal's line runs in the
+    background, and the second needs no wait for it: the ground says hello
+    until the vehicle answers (the README's "in either order")."""
     out = ["set -eo pipefail", "bg=()"]
     for n, line in lines:
         mark = marker(line)
@@ -92,10 +105,12 @@ def script(lines: list[tuple[int, str]]) -> str:
             continue
         out.append(f"echo {shlex.quote(f'--- README.md:{n}: {line.strip()}')}")
         cmd = line.split(" #", 1)[0].rstrip() if mark else line
+        if mark in ("terminal 1", "terminal 2"):
+            assert EXAMPLE_PORT in cmd, f"README.md:{n}: the two-terminal example uses port {EXAMPLE_PORT}"
+            cmd = cmd.replace(EXAMPLE_PORT, str(port))
         if mark == "terminal 1":
             out.append(f"{cmd} &")
             out.append("bg+=($!)")
-            out.append("sleep 2")                          # as a user would: the first terminal's line is up
         else:
             out.append(cmd)
             if mark == "terminal 2":
@@ -126,7 +141,7 @@ def test_readme_commands_run_as_written_in_a_fresh_clone(tmp_path):
     subprocess.run(["git", "clone", "-q", "--no-checkout", str(REPO), str(clone)], check=True, timeout=120)
     subprocess.run(["git", "-C", str(clone), "checkout", "-q", head], check=True, timeout=120)
     lines = sh_lines((clone / "README.md").read_text())
-    (tmp_path / "readme.sh").write_text(script(lines))
+    (tmp_path / "readme.sh").write_text(script(lines, free_port()))
     p = subprocess.run(["bash", "--noprofile", "--norc", str(tmp_path / "readme.sh")], cwd=clone,
                        env=fresh_shell_env(), capture_output=True, text=True, timeout=1200)
     out = p.stdout + p.stderr

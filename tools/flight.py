@@ -21,6 +21,9 @@ from tools.provenance import commit, versions
 from tools.report import load_vehicle_log, plot_flight, strategy_text, summarize
 
 
+INTERRUPTED = (": interrupted", ": interrupted; logs are complete")
+
+
 class FlyError(RuntimeError):
     pass
 
@@ -79,7 +82,9 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     if gcs is not None:
         vcmd += ["--gcs", gcs]
     vcmd.append("--supervised")                 # we watch the ground's process: see below
-    show = (lambda line: False) if quiet else (lambda line: True)
+    # a Ctrl-C reaches the whole process group: the children's own 'interrupted' lines
+    # would repeat the one line this front end says, so they stay in their logs only
+    show = (lambda line: False) if quiet else (lambda line: not line.rstrip().endswith(INTERRUPTED))
     backstop = cfg.vehicle_process.peer_alive_backstop_s
     wall0 = time.perf_counter()
     veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
@@ -247,8 +252,7 @@ def print_summary(out: Path, s: dict) -> None:
               f"max {lat['max']:.0f} us, {r['vehicle']['counters']['late_ticks']} late ticks")
     if f.get("warning"):
         print(f"  {f['warning']}")
-    print(f"files: {out}/ (vehicle.tlog, offboard.tlog, config.yaml, summary.json"
-          f"{', flight.png' if (out / 'flight.png').exists() else ''})")
+    print(f"files: {out}/ ({', '.join(f for f in RUN_FILES if (out / f).exists())})")
 
 
 RUN_FILES = ("config.yaml", "summary.json", "vehicle.tlog", "offboard.tlog", "vehicle_stats.json",
