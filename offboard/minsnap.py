@@ -78,6 +78,8 @@ PEAK_GRID = 32             # intervals per segment of the peak search before New
 PEAK_NEWTON = 6            # Newton steps from each local maximum of the grid
 
 _K = np.arange(N_COEF, dtype=float)        # powers of tau
+_GRID = np.linspace(0.0, 1.0, PEAK_GRID + 1)
+_GRID_POWERS = _GRID[:, None] ** _K[None, :]
 
 
 # ------------------------------------------------- exact constant matrices ---
@@ -122,12 +124,14 @@ A_INV, R_TAU = _constant_matrices()
 _R_EXP = np.tile(np.arange(N_DER), 2)     # derivative order of each end-derivative slot
 
 
+_FALLING = [np.array([_falling(k, r) for k in range(r, N_COEF)], float)[:, None] for r in range(N_COEF)]
+
+
 def _derivative_coeffs(C: np.ndarray, r: int) -> np.ndarray:
     """Tau coefficients (..., N_COEF, axes) of the r-th tau derivative, on tau^0.. (zero padded)."""
     out = np.zeros_like(C)
     if r < N_COEF:
-        f = np.array([_falling(k, r) for k in range(r, N_COEF)], float)
-        out[..., : N_COEF - r, :] = C[..., r:, :] * f[:, None]
+        out[..., : N_COEF - r, :] = C[..., r:, :] * _FALLING[r]
     return out
 
 
@@ -214,28 +218,27 @@ def peak_norm(C: np.ndarray, T: np.ndarray, order: int) -> np.ndarray:
     sample of the polynomial, to about 1e-12 relative)."""
     c = C.shape[-1]
     F = np.concatenate([_derivative_coeffs(C, order + q) for q in range(3)], axis=-1)   # f, f', f''
-    grid = np.linspace(0.0, 1.0, PEAK_GRID + 1)
-    g = np.matmul(grid[:, None] ** _K[None, :], F[:, :, :c])                 # (m, grid, c)
-    g = np.einsum("mgc,mgc->mg", g, g)
+    g = _GRID_POWERS @ F[:, :, :c]                                           # (m, grid, c)
+    g = (g * g).sum(axis=-1)
     up = np.ones_like(g, bool)
     up[:, 1:] &= g[:, 1:] >= g[:, :-1]
     up[:, :-1] &= g[:, :-1] >= g[:, 1:]
     si, gi = np.nonzero(up)
     Fs = F[si]
-    h = 1.0 / PEAK_GRID
-    tau = grid[gi]
-    lo, hi = np.maximum(tau - h, 0.0), np.minimum(tau + h, 1.0)
+    tau = _GRID[gi]
+    lo, hi = np.maximum(tau - 1.0 / PEAK_GRID, 0.0), np.minimum(tau + 1.0 / PEAK_GRID, 1.0)
     for _ in range(PEAK_NEWTON):
-        f = np.einsum("nk,nkc->nc", tau[:, None] ** _K[None, :], Fs)
+        f = ((tau[:, None] ** _K)[:, None, :] @ Fs)[:, 0, :]
         f0, f1, f2 = f[:, :c], f[:, c:2 * c], f[:, 2 * c:]
-        g1 = 2.0 * np.einsum("nc,nc->n", f0, f1)
-        g2 = 2.0 * (np.einsum("nc,nc->n", f1, f1) + np.einsum("nc,nc->n", f0, f2))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = np.where(g2 < 0.0, -g1 / g2, 0.0)
+        g1 = (f0 * f1).sum(axis=-1)
+        g2 = (f1 * f1 + f0 * f2).sum(axis=-1)
+        step = np.divide(-g1, g2, out=np.zeros_like(g1), where=g2 < 0.0)    # only towards a maximum
         tau = np.clip(tau + step, lo, hi)
-    f0 = np.einsum("nk,nkc->nc", tau[:, None] ** _K[None, :], Fs[:, :, :c])
+        if np.abs(step).max(initial=0.0) < 1e-14:
+            break
+    f0 = ((tau[:, None] ** _K)[:, None, :] @ Fs[:, :, :c])[:, 0, :]
     best = g.max(axis=1)
-    np.maximum.at(best, si, np.einsum("nc,nc->n", f0, f0))
+    np.maximum.at(best, si, (f0 * f0).sum(axis=-1))
     return np.sqrt(best) / T ** order
 
 
