@@ -16,6 +16,8 @@ else runs on it). Four parts, all measured in one run:
    ``GroundController.on_pose``, pack FL_DISTURBANCE + FL_SNAP_FF);
 4. encode (pack) and decode (``parse_buffer``) cost and packed size of each of
    our messages and of ODOMETRY.
+4b. the minimum-snap planner (``offboard/minsnap.py``): planning 5, 20 and 100
+   waypoints with allocated, scaled times, and one ``sample(t)``.
 
 Micro-benchmarks use ``timeit.repeat`` and quote the median over the repeats of
 the time per call (``number`` is chosen so that one repeat takes about
@@ -459,6 +461,35 @@ def bench_messages(timer: Timer) -> dict:
     return out
 
 
+# ------------------------------------------- 4b. minimum-snap planner ---
+
+def bench_minsnap(timer: Timer) -> dict:
+    """Planning 5, 20 and 100 waypoints (a seeded random walk, 1.5 m steps; times
+    allocated from 2 m/s and 3 m/s^2 and scaled to meet them), and one
+    ``sample(t)`` of the 100-waypoint plan (100 times spread over it)."""
+    import numpy as np
+
+    from offboard.minsnap import MinSnap
+
+    rng = np.random.default_rng(0)
+    out = {"max_speed": 2.0, "max_accel": 3.0, "plan": {}}
+    for n in (5, 20, 100):
+        W = np.cumsum(rng.uniform(-1.5, 1.5, size=(n, 4)), axis=0)
+        make = lambda W=W: MinSnap((0.0, 0.0, 1.0, 0.0), W, max_speed=2.0, max_accel=3.0)  # noqa: E731
+        plan = make()
+        out["plan"][n] = {**timer(make), "duration_s": plan.duration, "peak_speed": plan.peak(1),
+                          "peak_accel": plan.peak(2)}
+    ts = np.linspace(plan.t0, plan.t_end, 100).tolist()
+    sample = plan.sample
+
+    def sample_100():
+        for t in ts:
+            sample(t)
+
+    out["sample"] = timer(sample_100, calls_per_fn=100)
+    return out
+
+
 # ------------------------------------------------------------- printing ---
 
 def _us(r) -> str:
@@ -482,6 +513,16 @@ def print_wind(w: dict, period_us: float) -> None:
         print(f"   at rest at the centre {tuple(w['centre'])}, level, yaw {yaw:2d} deg, no turbulence: "
               f"mean wind {tuple(round(x, 3) for x in U)} m/s, force {tuple(round(x, 3) for x in F)} N, "
               f"|F| {Fn:.3f} N = {Fn / w['mass_kg']:.2f} m/s^2 at {w['mass_kg']:g} kg")
+
+
+def print_minsnap(ms: dict) -> None:
+    print(f"\n4b. minimum-snap planner (offboard/minsnap.py): random walk, times allocated from "
+          f"{ms['max_speed']:g} m/s and {ms['max_accel']:g} m/s^2 and scaled to meet them")
+    for n, r in ms["plan"].items():
+        print(f"   plan {n:3d} waypoints {r['median_us'] / 1e3:8.2f} ms  (min {r['min_us'] / 1e3:.2f}, "
+              f"max {r['max_us'] / 1e3:.2f}, n={r['number']}x{r['repeat']}); flight {r['duration_s']:.1f} s, "
+              f"peak |v| {r['peak_speed']:.3f} m/s, |a| {r['peak_accel']:.3f} m/s^2")
+    print(f"   sample(t), 100-waypoint plan {_us(ms['sample'])}  {_fmt_spread(ms['sample'])}")
 
 
 def print_report(fig: dict) -> None:
@@ -575,6 +616,8 @@ def print_report(fig: dict) -> None:
         print(f"   {name:18s} {r['bytes']:5d} {r['payload_bytes']:7d} {_us(r['pack'])} "
               f"{_us(r.get('new_pack'))} {_us(r['parse'])}")
     print("   bytes: whole MAVLink 2 packet (10 header + payload with trailing zeros cut + 2 CRC)")
+    if "minsnap" in fig:
+        print_minsnap(fig["minsnap"])
     print(f"\nbenchmark wall time {fig['bench_wall_s']:.1f} s; load average at end {fig['loadavg_end_1_5_15']}")
 
 
@@ -594,6 +637,7 @@ def run(quick: bool) -> dict:
     fig["wind"] = bench_wind(timer)
     fig["ground"] = bench_ground(timer)
     fig["messages"] = bench_messages(timer)
+    fig["minsnap"] = bench_minsnap(timer)
     fig["bench_wall_s"] = time.perf_counter() - t0
     try:
         fig["loadavg_end_1_5_15"] = [round(x, 2) for x in os.getloadavg()]
