@@ -10,15 +10,27 @@ compensation: none            # the ground's acceleration error model f_e: none 
 disturbance_dynamics: true    # feed f_e_dot and f_e_ddot forward through s_ff (false: the paper's ablation, f_e_dot = f_e_ddot = 0)
 
 trajectory:
-  kind: hover                 # hover | step | side_steps (count steps alternating between start and target) | weave | yaw_in_place
+  kind: hover                 # hover | step | side_steps | weave | yaw_in_place (each kind's keys: trajectory_kinds below)
   start: [0.0, 0.0, 0.0, 0.0] # x, y, z (m, world ENU), yaw (rad): the vehicle starts hovering here
-  target: [0.0, 0.0, 0.0, 0.0] # step target, same units (ignored by hover)
-  at: 1.0                     # s, when the (first) step happens
-  count: 1                    # side_steps: how many steps (start -> target -> start ...)
-  period: 4.0                 # s, side_steps: time between steps (long enough to settle)
-  ramp: 2.0                   # s, weave and yaw_in_place: smooth entry (time warp with continuous snap)
-  yaw_rate_deg_s: 120.0       # deg/s, yaw_in_place (paper: 120 deg/s)
-  turns: 4.0                  # revolutions, yaw_in_place (paper: 4)
+
+trajectory_kinds:             # each kind's own keys and their defaults; a scenario writes them flat under trajectory:, and a key its kind does not have is an error
+  hover: {}                   # hold start
+  step:                       # a step from start to target (the paper's Fig. 2): discontinuous by design
+    target: [0.0, 0.0, 0.0, 0.0] # x, y, z (m), yaw (rad)
+    at: 1.0                   # s, when the step happens
+  side_steps:                 # count steps alternating between start and target (Fig. 3): discontinuous by design
+    target: [0.0, 0.0, 0.0, 0.0] # x, y, z (m), yaw (rad)
+    at: 1.0                   # s, when the first step happens
+    count: 1                  # how many steps (start -> target -> start ...)
+    period: 4.0               # s, time between steps (long enough to settle)
+  weave:                      # the paper's 3D weave about start (Figs. 6-8), entered smoothly from hover
+    at: 1.0                   # s, when the entry begins
+    ramp: 2.0                 # s, smooth entry (time warp with continuous snap)
+  yaw_in_place:               # hover at start while yawing (Figs. 4, 9)
+    at: 1.0                   # s, when the yaw ramp begins
+    ramp: 2.0                 # s, smooth rate ramp up and down (continuous through psi_ddot's rate)
+    yaw_rate_deg_s: 120.0     # deg/s (paper: 120 deg/s)
+    turns: 4.0                # revolutions (paper: 4)
 
 link:
   uplink_latency_ms: 10.0     # ground -> vehicle (the radio); issue 2 default

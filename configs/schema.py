@@ -47,17 +47,74 @@ def _f(**meta: Any) -> Any:
     return dataclasses.field(metadata=meta)
 
 
+# ------------------------------------------------------------ trajectories ---
+# Each trajectory kind has its own keys, validated by that kind's dataclass
+# below; their defaults are under ``trajectory_kinds:`` in defaults.yaml. A
+# scenario writes the kind's keys flat under ``trajectory:``. The ground's class
+# for each kind is in offboard/trajectory.py (``KINDS``); a test holds the two
+# registries to the same names. (The keys live here, not beside the classes,
+# because the vehicle loads the configuration too and never imports the ground.)
+
 @dataclass(frozen=True)
-class Trajectory:
-    kind: str = _f(choices=("hover", "step", "side_steps", "weave", "yaw_in_place"))
-    start: tuple[float, ...] = _f(n=4, rng=(-1e4, 1e4))
+class HoverKeys:
+    """Hold ``start``."""
+
+
+@dataclass(frozen=True)
+class StepKeys:
+    target: tuple[float, ...] = _f(n=4, rng=(-1e4, 1e4))
+    at: float = _f(rng=(0.0, 1e6))
+
+
+@dataclass(frozen=True)
+class SideStepsKeys:
     target: tuple[float, ...] = _f(n=4, rng=(-1e4, 1e4))
     at: float = _f(rng=(0.0, 1e6))
     count: int = _f(rng=(1, 100000))
     period: float = _f(rng=(0.01, 1e6))
+
+
+@dataclass(frozen=True)
+class WeaveKeys:
+    at: float = _f(rng=(0.0, 1e6))
+    ramp: float = _f(rng=(0.01, 100.0))
+
+
+@dataclass(frozen=True)
+class YawInPlaceKeys:
+    at: float = _f(rng=(0.0, 1e6))
     ramp: float = _f(rng=(0.01, 100.0))
     yaw_rate_deg_s: float = _f(rng=(-3600.0, 3600.0))
     turns: float = _f(rng=(0.0, 1000.0))
+
+
+TRAJECTORY_KINDS: dict[str, type] = {
+    "hover": HoverKeys,
+    "step": StepKeys,
+    "side_steps": SideStepsKeys,
+    "weave": WeaveKeys,
+    "yaw_in_place": YawInPlaceKeys,
+}
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """The reference: its ``kind``, the ``start`` pose both processes use, and
+    the kind's own keys (``params``, the kind's dataclass above), which read
+    as attributes of this section too (``cfg.trajectory.target``)."""
+
+    kind: str = _f(choices=tuple(TRAJECTORY_KINDS))
+    start: tuple[float, ...] = _f(n=4, rng=(-1e4, 1e4))
+    params: Any = _f(kind_keys=True)
+
+    def __getattr__(self, name: str):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        try:
+            return getattr(object.__getattribute__(self, "params"), name)
+        except AttributeError:
+            kind = object.__getattribute__(self, "kind")
+            raise AttributeError(f"trajectory kind {kind!r} has no key {name!r}") from None
 
 
 @dataclass(frozen=True)
@@ -354,6 +411,45 @@ def _convert(cls: type, data: Mapping, where: str) -> Any:
     return cls(**kwargs)
 
 
+def _convert_trajectory(data: Mapping, where: str) -> Trajectory:
+    """``kind`` and ``start`` as usual; every other key by the kind's own dataclass."""
+    f = {x.name: x for x in fields(Trajectory)}
+    kind = _value(f["kind"], data.get("kind"), f"{where}kind")
+    start = _value(f["start"], data.get("start"), f"{where}start")
+    rest = {k: v for k, v in data.items() if k not in ("kind", "start")}
+    return Trajectory(kind, start, _convert(TRAJECTORY_KINDS[kind], rest, where))
+
+
+def _trajectory_defaults(base: dict, layers: list) -> None:
+    """Give ``base['trajectory']`` the defaults of the kind the layers choose
+    (the last ``trajectory.kind`` given wins), so that merging checks each key
+    against that kind; a key of another kind is an error naming the kind."""
+    kinds = base.pop("trajectory_kinds")
+    tr = base["trajectory"]
+    kind = tr["kind"]
+    for layer in layers:
+        t = layer.get("trajectory") if isinstance(layer, Mapping) else None
+        if isinstance(t, Mapping) and "kind" in t:
+            kind = t["kind"]
+    if not isinstance(kind, str) or kind not in TRAJECTORY_KINDS:
+        hint = _did_you_mean(str(kind), TRAJECTORY_KINDS, "") if isinstance(kind, str) else ""
+        raise ConfigError(f"config key 'trajectory.kind' must be one of {', '.join(TRAJECTORY_KINDS)}, "
+                          f"got {kind!r}{hint}")
+    own = kinds.get(kind) or {}
+    for layer in layers:
+        t = layer.get("trajectory") if isinstance(layer, Mapping) else None
+        if not isinstance(t, Mapping):
+            continue
+        for k in t:
+            if k in ("kind", "start") or k in own:
+                continue
+            if any(k in (kinds.get(o) or {}) for o in TRAJECTORY_KINDS):
+                keys = ", ".join(["kind", "start", *own]) or "kind, start"
+                raise ConfigError(f"config key 'trajectory.{k}' is not a key of trajectory kind '{kind}' "
+                                  f"(its keys: {keys})")
+    tr.update(copy.deepcopy(own))
+
+
 def _number(v: Any, key: str, integer: bool = False) -> float | int:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ConfigError(f"config key '{key}' must be a number, got {v!r}")
@@ -379,6 +475,8 @@ def _value(f: dataclasses.Field, v: Any, key: str) -> Any:
     if section is not None:
         if not isinstance(v, Mapping):
             raise ConfigError(f"config key '{key}' must be a mapping of keys")
+        if section is Trajectory:
+            return _convert_trajectory(v, key + ".")
         return _convert(section, v, key + ".")
     if v is None:
         if meta.get("nullable"):
@@ -463,12 +561,15 @@ def load_config(scenario: str | Path | None = None, overrides: Mapping | None = 
     """Load ``defaults.yaml``, merge a scenario (path or shipped name) and
     ``overrides`` (a nested mapping, e.g. from ``--set``), validate, return."""
     base = _read_yaml(DEFAULTS, "defaults file")
-    data = base
+    layers = []
     if scenario is not None:
-        path = resolve_scenario(scenario)
-        data = _merge(data, _read_yaml(path, "scenario"), "")
+        layers.append(_read_yaml(resolve_scenario(scenario), "scenario"))
     if overrides:
-        data = _merge(data, overrides, "")
+        layers.append(overrides)
+    _trajectory_defaults(base, layers)
+    data = base
+    for layer in layers:
+        data = _merge(data, layer, "")
     strategy = data.get("strategy")
     if isinstance(strategy, str) and strategy in STRATEGIES:
         data.update(STRATEGIES[strategy])          # the label sets its keys
@@ -479,6 +580,8 @@ def load_config(scenario: str | Path | None = None, overrides: Mapping | None = 
 
 def to_dict(cfg: Any) -> Any:
     """A plain nested dict (tuples as lists), the resolved configuration to dump."""
+    if isinstance(cfg, Trajectory):                 # flat, as a scenario writes it
+        return {"kind": cfg.kind, "start": to_dict(cfg.start), **to_dict(cfg.params)}
     if dataclasses.is_dataclass(cfg):
         return {f.name: to_dict(getattr(cfg, f.name)) for f in fields(cfg)}
     if isinstance(cfg, tuple):

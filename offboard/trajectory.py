@@ -1,8 +1,21 @@
 """Reference trajectories: position and its derivatives up to snap, and yaw
 with its first two derivatives, as functions of the pose's time.
 
-Pure: time comes in as an argument (the time stamp of the pose being
-answered), never from a clock.
+Every kind is an object with the same interface:
+
+- ``sample(t) -> Reference`` (pure: time comes in as an argument, the time
+  stamp of the pose being answered, never from a clock);
+- ``duration``: when its motion ends, s (``math.inf`` for one that goes on,
+  like the weave's circuits);
+- ``start_pose``: (x, y, z, yaw), the pose both processes start from;
+- ``segments(t_end)``: its own named pieces up to ``t_end``, for reports;
+- ``continuous``: False for the kinds that jump by design (``step``,
+  ``side_steps``: the paper's Figs. 2, 3), which are exempt from continuity
+  and envelope checks.
+
+``KINDS`` maps ``trajectory.kind`` to its class, each built by
+``from_config(cfg.trajectory)``; the kind's keys and their validation are in
+configs/schema.py (``TRAJECTORY_KINDS``), their defaults in defaults.yaml.
 """
 from __future__ import annotations
 
@@ -30,12 +43,32 @@ class Reference:
     psi_ddot: float
 
 
+@dataclass(frozen=True)
+class Segment:
+    """A named piece of a trajectory, ``[t_start, t_end)`` in s."""
+
+    name: str
+    t_start: float
+    t_end: float
+
+
 class Hover:
     """Hold ``start`` = (x, y, z, yaw)."""
 
+    continuous = True
+    duration = 0.0
+
     def __init__(self, start):
+        self.start_pose = tuple(float(x) for x in start)
         self._ref = Reference(np.array(start[:3], float), _ZERO, _ZERO, _ZERO, _ZERO,
                               float(start[3]), 0.0, 0.0)
+
+    @classmethod
+    def from_config(cls, tr) -> "Hover":
+        return cls(tr.start)
+
+    def segments(self, t_end: float) -> list[Segment]:
+        return [Segment("hover", 0.0, t_end)]
 
     def sample(self, t: float) -> Reference:
         return self._ref
@@ -50,12 +83,26 @@ class Step:
     paper's Fig. 2.
     """
 
+    continuous = False
+
     def __init__(self, start, target, at: float):
+        self.start_pose = tuple(float(x) for x in start)
         psi0 = float(start[3])
         psi1 = psi0 + wrap_pi(float(target[3]) - psi0)
         self._before = Reference(np.array(start[:3], float), _ZERO, _ZERO, _ZERO, _ZERO, psi0, 0.0, 0.0)
         self._after = Reference(np.array(target[:3], float), _ZERO, _ZERO, _ZERO, _ZERO, psi1, 0.0, 0.0)
         self.at = float(at)
+
+    @classmethod
+    def from_config(cls, tr) -> "Step":
+        return cls(tr.start, tr.target, tr.at)
+
+    @property
+    def duration(self) -> float:
+        return self.at
+
+    def segments(self, t_end: float) -> list[Segment]:
+        return [Segment("before the step", 0.0, min(self.at, t_end)), Segment("after the step", self.at, t_end)]
 
     def sample(self, t: float) -> Reference:
         return self._after if t >= self.at else self._before
@@ -65,11 +112,32 @@ class SideSteps:
     """``count`` steps alternating between ``start`` and ``target``, the first at
     ``at``, one every ``period`` seconds (the paper's ten 3 m sideways steps)."""
 
+    continuous = False
+
     def __init__(self, start, target, at: float, count: int, period: float):
+        self.start_pose = tuple(float(x) for x in start)
         self._a = Step(start, target, 0.0)
         self.at = float(at)
         self.count = int(count)
         self.period = float(period)
+
+    @classmethod
+    def from_config(cls, tr) -> "SideSteps":
+        return cls(tr.start, tr.target, tr.at, tr.count, tr.period)
+
+    @property
+    def duration(self) -> float:
+        return self.at + (self.count - 1) * self.period
+
+    def segments(self, t_end: float) -> list[Segment]:
+        out = [Segment("before the steps", 0.0, min(self.at, t_end))]
+        for k in range(self.count):
+            t0 = self.at + k * self.period
+            if t0 >= t_end:
+                break
+            t1 = t_end if k == self.count - 1 else min(t0 + self.period, t_end)
+            out.append(Segment(f"step {k + 1}", t0, t1))
+        return out
 
     def steps_before(self, t: float) -> int:
         """How many steps have happened by time ``t``."""
@@ -80,22 +148,6 @@ class SideSteps:
     def sample(self, t: float) -> Reference:
         n = self.steps_before(t)
         return self._a._after if n % 2 == 1 else self._a._before
-
-
-def make_trajectory(traj_cfg):
-    """From ``Config.trajectory``."""
-    if traj_cfg.kind == "hover":
-        return Hover(traj_cfg.start)
-    if traj_cfg.kind == "step":
-        return Step(traj_cfg.start, traj_cfg.target, traj_cfg.at)
-    if traj_cfg.kind == "side_steps":
-        return SideSteps(traj_cfg.start, traj_cfg.target, traj_cfg.at, traj_cfg.count, traj_cfg.period)
-    if traj_cfg.kind == "weave":
-        return Weave(traj_cfg.start, traj_cfg.at, traj_cfg.ramp)
-    if traj_cfg.kind == "yaw_in_place":
-        return YawInPlace(traj_cfg.start, traj_cfg.at, math.radians(traj_cfg.yaw_rate_deg_s),
-                          traj_cfg.turns, traj_cfg.ramp)
-    raise ValueError(f"unknown trajectory kind {traj_cfg.kind!r}")  # config validation prevents this
 
 
 def _ramp(t: float, t0: float, T: float) -> tuple[float, float, float, float, float]:
@@ -128,12 +180,31 @@ class Weave:
     AMP = np.array([1.4, 0.8, 0.25])
     FREQ = np.array([1.2, 2.4, 3.6])
     CIRCUIT_S = 2.0 * math.pi / 1.2
+    continuous = True
+    duration = math.inf                    # circuits go on until the flight ends
 
     def __init__(self, start, at: float, ramp: float = 2.0):
+        self.start_pose = tuple(float(x) for x in start)
         self.c = np.array(start[:3], float)
         self.psi = float(start[3])
         self.at = float(at)
         self.ramp = float(ramp)
+
+    @classmethod
+    def from_config(cls, tr) -> "Weave":
+        return cls(tr.start, tr.at, tr.ramp)
+
+    def segments(self, t_end: float) -> list[Segment]:
+        """Hover, then circuit 1 (the entry ramp and the rest of the first
+        circuit of ``tau``), circuit 2, ...: circuit k ends where ``tau = k C``,
+        at ``t = at + ramp / 2 + k C``; the last one ends with the flight."""
+        out = [Segment("hover", 0.0, min(self.at, t_end))]
+        k, t0 = 1, self.at
+        while t0 < t_end:
+            t1 = min(self.at + self.ramp / 2.0 + k * self.CIRCUIT_S, t_end)
+            out.append(Segment(f"circuit {k}", t0, t1))
+            k, t0 = k + 1, t1
+        return out
 
     def tau(self, t: float) -> float:
         return _ramp(t, self.at, self.ramp)[0]
@@ -160,7 +231,10 @@ class YawInPlace:
     revolutions, rate ramped up and down smoothly over ``ramp`` seconds
     (the paper: 120 deg/s for 4 revolutions)."""
 
+    continuous = True
+
     def __init__(self, start, at: float, rate: float, turns: float, ramp: float = 1.0):
+        self.start_pose = tuple(float(x) for x in start)
         self.p = np.array(start[:3], float)
         self.psi0 = float(start[3])
         self.at = float(at)
@@ -168,6 +242,21 @@ class YawInPlace:
         self.ramp = float(ramp)
         total = 2.0 * math.pi * float(turns) / abs(self.rate)   # tau-time at full rate
         self.stop = self.at + total            # where the slow-down ramp begins (in t)
+
+    @classmethod
+    def from_config(cls, tr) -> "YawInPlace":
+        return cls(tr.start, tr.at, math.radians(tr.yaw_rate_deg_s), tr.turns, tr.ramp)
+
+    @property
+    def duration(self) -> float:
+        return self.stop + self.ramp
+
+    def segments(self, t_end: float) -> list[Segment]:
+        end = min(self.duration, t_end)
+        out = [Segment("hover", 0.0, min(self.at, t_end)), Segment("yaw", self.at, end)]
+        if end < t_end:
+            out.append(Segment("hover after", end, t_end))
+        return [s for s in out if s.t_start < s.t_end]
 
     def sample(self, t: float) -> Reference:
         s_up, r_up, r1_up, _, _ = _ramp(t, self.at, self.ramp)
@@ -177,3 +266,18 @@ class YawInPlace:
         psi_dot = self.rate * (r_up - r_dn)
         psi_ddot = self.rate * (r1_up - r1_dn)
         return Reference(self.p, _ZERO, _ZERO, _ZERO, _ZERO, psi, psi_dot, psi_ddot)
+
+
+# trajectory.kind -> its class (the kind's keys: configs.schema.TRAJECTORY_KINDS)
+KINDS = {
+    "hover": Hover,
+    "step": Step,
+    "side_steps": SideSteps,
+    "weave": Weave,
+    "yaw_in_place": YawInPlace,
+}
+
+
+def make_trajectory(traj_cfg):
+    """The trajectory object of ``Config.trajectory``."""
+    return KINDS[traj_cfg.kind].from_config(traj_cfg)

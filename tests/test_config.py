@@ -70,7 +70,7 @@ def test_bad_values_name_the_key(over, words):
 
 
 @pytest.mark.parametrize("over, message", [
-    ({"trajectory": {"targt": [0, 0, 0, 0]}},
+    ({"trajectory": {"kind": "step", "targt": [0, 0, 0, 0]}},
      "unknown config key 'trajectory.targt' (did you mean 'trajectory.target'?)"),
     ({"contrl": {"k3": 1}}, "unknown config key 'contrl' (did you mean 'control'?)"),
     ({"link": {"uplink": {"los": 0.1}}},
@@ -137,3 +137,36 @@ def test_every_default_has_a_comment():
 def test_yaw_in_place_needs_a_yaw_rate():
     with pytest.raises(ConfigError, match="trajectory.yaw_rate_deg_s"):
         load_config("r3_yaw", {"trajectory": {"yaw_rate_deg_s": 0.0}})
+
+
+def test_each_trajectory_kind_validates_its_own_keys():
+    """A key of another kind is an error naming the kind and its keys; a key of
+    the kind is typed and ranged by the kind; the resolved config dumps flat
+    and loads back to the same."""
+    with pytest.raises(ConfigError, match="'trajectory.ramp' is not a key of trajectory kind 'step' "
+                                          r"\(its keys: kind, start, target, at\)"):
+        load_config("r1_step", {"trajectory": {"ramp": 2.0}})
+    with pytest.raises(ConfigError, match="'trajectory.target' is not a key of trajectory kind 'hover'"):
+        load_config("hover", {"trajectory": {"target": [1, 0, 0, 0]}})
+    with pytest.raises(ConfigError, match="trajectory.count"):
+        load_config("r2_side_steps", {"trajectory": {"count": 0}})
+    with pytest.raises(ConfigError, match="'trajectory.kind' must be one of .*did you mean 'weave'"):
+        load_config("hover", {"trajectory": {"kind": "weav"}})
+    c = load_config("r3_weave")
+    assert (c.trajectory.kind, c.trajectory.at, c.trajectory.ramp) == ("weave", 1.0, 2.0)
+    d = yaml.safe_load(dump_yaml(c))["trajectory"]
+    assert d == {"kind": "weave", "start": [0.0, 0.0, 1.5, 0.0], "at": 1.0, "ramp": 2.0}
+    with pytest.raises(AttributeError, match="trajectory kind 'weave' has no key 'target'"):
+        c.trajectory.target
+    # a kind chosen by --set takes that kind's defaults
+    s = load_config("hover", {"trajectory": {"kind": "side_steps"}})
+    assert (s.trajectory.count, s.trajectory.period) == (1, 4.0)
+
+
+def test_trajectory_kinds_have_defaults_and_a_class():
+    """The config's kinds, the defaults' kinds and the ground's classes are the same set."""
+    from configs import DEFAULTS
+    from configs.schema import TRAJECTORY_KINDS
+    from offboard.trajectory import KINDS
+    kinds = yaml.safe_load(DEFAULTS.read_text())["trajectory_kinds"]
+    assert set(kinds) == set(TRAJECTORY_KINDS) == set(KINDS)

@@ -379,3 +379,36 @@ def test_the_continuity_check_has_teeth(monkeypatch):
         want = np.abs(A * w * np.cos(w * tau) * 60 / traj.ramp ** 3).max()
         assert jump["s_w"] == pytest.approx(want, rel=1e-4)
         assert jump["s_w"] > 10.0
+
+
+@pytest.mark.parametrize("scenario", ["hover", "r1_step", "r2_side_steps", "r3_weave", "r3_yaw"])
+def test_every_kind_has_the_one_interface(scenario):
+    """Each shipped kind, built through the registry: its start pose is the
+    config's, its segments tile [0, t_end) in order without gaps, the
+    discontinuous kinds say so, and duration is where its motion ends."""
+    from offboard.trajectory import KINDS
+    cfg = load_config(scenario)
+    tr = make_trajectory(cfg.trajectory)
+    assert type(tr) is KINDS[cfg.trajectory.kind]
+    assert tr.start_pose == tuple(cfg.trajectory.start)
+    segs = tr.segments(cfg.duration)
+    assert segs[0].t_start == 0.0 and segs[-1].t_end == cfg.duration
+    assert all(a.t_end == b.t_start for a, b in zip(segs, segs[1:])), segs
+    assert len({s.name for s in segs}) == len(segs)
+    assert tr.continuous == (cfg.trajectory.kind not in ("step", "side_steps"))
+    if math.isfinite(tr.duration):
+        t = tr.duration + 0.5                     # after the motion: at rest where it ended
+        r = tr.sample(t)
+        assert np.allclose(np.concatenate([r.v_w, r.a_w, r.j_w, r.s_w]), 0.0) and r.psi_dot == 0.0
+
+
+def test_the_weave_segments_are_its_circuits():
+    cfg = load_config("r3_weave")
+    tr = make_trajectory(cfg.trajectory)
+    segs = tr.segments(cfg.duration)
+    # 19 s: 1 s hover, then circuits of the warped time (the first holds the entry ramp),
+    # three whole ones (R3's metric) and 0.29 s of a fourth when the flight ends
+    assert [s.name for s in segs] == ["hover", "circuit 1", "circuit 2", "circuit 3", "circuit 4"]
+    for k, s in enumerate(segs[1:-1], start=1):     # circuit k ends where tau reaches k circuits
+        assert tr.tau(s.t_end) == pytest.approx(k * tr.CIRCUIT_S, abs=1e-12)
+    assert segs[-1].t_end - segs[-1].t_start == pytest.approx(19.0 - 2.0 - 3 * tr.CIRCUIT_S, abs=1e-12)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -35,6 +36,7 @@ FLIGHTS = {
 
 
 def _fly(tree: Path, args: list[str], out: Path) -> Path:
+    shutil.rmtree(out, ignore_errors=True)          # a --work folder used before: fly afresh
     env = dict(os.environ, PYTHONPATH=str(tree))
     cmd = [sys.executable, "-m", "tools.quadfl", "fly", *args, "--out", str(out), "--quiet", "--seed", "7"]
     r = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True)
