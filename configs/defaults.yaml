@@ -31,6 +31,16 @@ trajectory_kinds:             # each kind's own keys and their defaults; a scena
     ramp: 2.0                 # s, smooth rate ramp up and down (continuous through psi_ddot's rate)
     yaw_rate_deg_s: 120.0     # deg/s (paper: 120 deg/s)
     turns: 4.0                # revolutions (paper: 4)
+  waypoints:                  # a minimum-snap path (degree 9, continuous through snap) from start at rest through waypoints to the last at rest (offboard/minsnap.py)
+    waypoints: [[0.0, 0.0, 1.0, 0.0]] # rows x, y, z (m, world ENU), yaw (rad); a first row equal to start is dropped
+    times: null               # s, arrival time at each waypoint; null: allocated from the limits below, then scaled to meet them
+    at: 1.0                   # s, when the path leaves start
+    max_speed: 1.0            # m/s, peak speed of the allocated plan (a gentle indoor default)
+    max_accel: 1.0            # m/s^2, peak acceleration of the allocated plan
+    max_yaw_rate_deg_s: 90.0  # deg/s, peak yaw rate where a leg only turns
+    max_yaw_accel_deg_s2: 180.0  # deg/s^2
+    yaw_mode: short           # short: each turn the short way round (across +-pi); absolute: to the angle as written
+    stop_at_waypoints: false  # false: one plan through all, velocity free at the waypoints (corners rounded, overshoot); true: at rest at each (straight legs)
 
 link:
   uplink_latency_ms: 10.0     # ground -> vehicle (the radio); issue 2 default

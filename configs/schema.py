@@ -88,12 +88,29 @@ class YawInPlaceKeys:
     turns: float = _f(rng=(0.0, 1000.0))
 
 
+@dataclass(frozen=True)
+class WaypointsKeys:
+    """A minimum-snap path through waypoints (offboard/minsnap.py), from
+    ``start`` at rest to the last waypoint at rest."""
+
+    waypoints: tuple = _f(rows=4, rng=(-1e4, 1e4))
+    times: tuple | None = _f(seq=True, rng=(0.0, 1e6), nullable=True)
+    at: float = _f(rng=(0.0, 1e6))
+    max_speed: float = _f(rng=(0.01, 100.0))
+    max_accel: float = _f(rng=(0.01, 100.0))
+    max_yaw_rate_deg_s: float = _f(rng=(0.1, 3600.0))
+    max_yaw_accel_deg_s2: float = _f(rng=(0.1, 36000.0))
+    yaw_mode: str = _f(choices=("short", "absolute"))
+    stop_at_waypoints: bool = _f()
+
+
 TRAJECTORY_KINDS: dict[str, type] = {
     "hover": HoverKeys,
     "step": StepKeys,
     "side_steps": SideStepsKeys,
     "weave": WeaveKeys,
     "yaw_in_place": YawInPlaceKeys,
+    "waypoints": WaypointsKeys,
 }
 
 
@@ -508,6 +525,23 @@ def _value(f: dataclasses.Field, v: Any, key: str) -> Any:
         if not isinstance(v, bool):
             raise ConfigError(f"config key '{key}' must be true or false, got {v!r}")
         return v
+    if "rows" in meta:                      # a list of at least one n-vector: waypoints
+        n = meta["rows"]
+        if (not isinstance(v, (list, tuple)) or not v
+                or not all(isinstance(r, (list, tuple)) and len(r) == n for r in v)):
+            raise ConfigError(f"config key '{key}' must be a list of rows of {n} numbers, got {v!r}")
+        out = tuple(tuple(_number(x, f"{key}[{i}]") for x in r) for i, r in enumerate(v))
+        for i, r in enumerate(out):
+            for x in r:
+                _check_range(x, f"{key}[{i}]", meta.get("rng"))
+        return out
+    if meta.get("seq"):                     # a list of numbers of any length: times
+        if not isinstance(v, (list, tuple)) or not v:
+            raise ConfigError(f"config key '{key}' must be a list of numbers, got {v!r}")
+        out = tuple(_number(x, f"{key}[{i}]") for i, x in enumerate(v))
+        for i, x in enumerate(out):
+            _check_range(x, f"{key}[{i}]", meta.get("rng"))
+        return out
     if "n" in meta:
         if not isinstance(v, (list, tuple)) or len(v) != meta["n"]:
             raise ConfigError(f"config key '{key}' must be a list of {meta['n']} numbers, got {v!r}")

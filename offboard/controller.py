@@ -15,7 +15,8 @@ from offboard.cascade import attitude_target
 from offboard.disturbance import make_disturbance_model
 from offboard.feedforward import snap_ff
 from offboard.pose_source import Pose
-from offboard.trajectory import Reference, make_trajectory
+from offboard.kinds import make_trajectory
+from offboard.trajectory import Reference
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,10 @@ Every kind is an object with the same interface:
   ``side_steps``: the paper's Figs. 2, 3), which are exempt from continuity
   and envelope checks.
 
-``KINDS`` maps ``trajectory.kind`` to its class, each built by
-``from_config(cfg.trajectory)``; the kind's keys and their validation are in
-configs/schema.py (``TRAJECTORY_KINDS``), their defaults in defaults.yaml.
+The registry is :mod:`offboard.kinds` (``KINDS``: ``trajectory.kind`` to its
+class, each built by ``from_config(cfg.trajectory)``); the kind's keys and
+their validation are in configs/schema.py (``TRAJECTORY_KINDS``), their
+defaults in defaults.yaml.
 """
 from __future__ import annotations
 
@@ -266,18 +267,3 @@ class YawInPlace:
         psi_dot = self.rate * (r_up - r_dn)
         psi_ddot = self.rate * (r1_up - r1_dn)
         return Reference(self.p, _ZERO, _ZERO, _ZERO, _ZERO, psi, psi_dot, psi_ddot)
-
-
-# trajectory.kind -> its class (the kind's keys: configs.schema.TRAJECTORY_KINDS)
-KINDS = {
-    "hover": Hover,
-    "step": Step,
-    "side_steps": SideSteps,
-    "weave": Weave,
-    "yaw_in_place": YawInPlace,
-}
-
-
-def make_trajectory(traj_cfg):
-    """The trajectory object of ``Config.trajectory``."""
-    return KINDS[traj_cfg.kind].from_config(traj_cfg)

@@ -141,7 +141,7 @@ DELAYS = (0.0, 0.05, 0.15, 0.3, 0.6)
 
 def commands(tmp: Path) -> dict:
     return {
-        "quadfl": ["fly", "r1_step", "--duration", "2", "--out", str(tmp / "run")],
+        "quadfl": ["fly", "r1_step", "--duration", "2", "--overwrite", "--out", str(tmp / "run")],
         "vehicle-sil": ["run", "--config", "r1_step", "--port", "0", "--out", str(tmp / "v.tlog")],
         "offboard": ["run", "--config", "r1_step", "--vehicle", "udpout:127.0.0.1:9",
                      "--out", str(tmp / "g.tlog")],

@@ -167,6 +167,6 @@ def test_trajectory_kinds_have_defaults_and_a_class():
     """The config's kinds, the defaults' kinds and the ground's classes are the same set."""
     from configs import DEFAULTS
     from configs.schema import TRAJECTORY_KINDS
-    from offboard.trajectory import KINDS
+    from offboard.kinds import KINDS
     kinds = yaml.safe_load(DEFAULTS.read_text())["trajectory_kinds"]
     assert set(kinds) == set(TRAJECTORY_KINDS) == set(KINDS)

@@ -40,7 +40,7 @@ import pytest
 from configs.schema import load_config
 from offboard.disturbance import LearnedDisturbance, _rot, heading_rate
 from offboard.issgpr import features_pv, features_pv_yaw
-from offboard.trajectory import make_trajectory
+from offboard.kinds import make_trajectory
 
 EPS = np.finfo(float).eps
 H1, H2, H = 1e-4, 5e-4, 1e-2

@@ -29,8 +29,8 @@ import pytest
 
 from configs.schema import load_config
 from mavlink_dialect.frames import wrap_pi
-from offboard.trajectory import (Hover, Reference, SideSteps, Step, Weave, YawInPlace, _ramp,
-                                 make_trajectory)
+from offboard.kinds import make_trajectory
+from offboard.trajectory import Hover, Reference, SideSteps, Step, Weave, YawInPlace, _ramp
 
 H_FD = 1e-4          # s, central-difference step
 H_BOUND = 1e-2       # s, step of the third difference that bounds the truncation error
@@ -386,7 +386,7 @@ def test_every_kind_has_the_one_interface(scenario):
     """Each shipped kind, built through the registry: its start pose is the
     config's, its segments tile [0, t_end) in order without gaps, the
     discontinuous kinds say so, and duration is where its motion ends."""
-    from offboard.trajectory import KINDS
+    from offboard.kinds import KINDS
     cfg = load_config(scenario)
     tr = make_trajectory(cfg.trajectory)
     assert type(tr) is KINDS[cfg.trajectory.kind]

@@ -234,7 +234,13 @@ def print_summary(out: Path, s: dict) -> None:
     own = ("step", "side_steps", "hover", "weave", "yaw_in_place")        # kinds with their own line
     if not any(k in f for k in own) and "rms_position_error_m" in f:
         print(f"  tracking: rms error {f['rms_position_error_m'] * 1000:.1f} mm, "
-              f"max {f['max_position_error_m'] * 1000:.1f} mm")
+              f"max {f['max_position_error_m'] * 1000:.1f} mm, max yaw error {f['max_yaw_error_rad']:.4f} rad; "
+              f"at the end {f['final_position_error_m'] * 1000:.1f} mm from the reference, "
+              f"{f['final_speed_m_s'] * 1000:.1f} mm/s")
+        per = ", ".join(f"{sg['name']} {sg['max_position_error_m'] * 1000:.1f}"
+                        for sg in f.get("segments", []))
+        if per:
+            print(f"  max error per segment (mm): {per}")
     a, th = f.get("attitude"), f.get("thrust")
     if a and th:
         print(f"  attitude: max tilt {a['max_tilt_deg']:.1f} deg at {a['t_max_tilt_s']:.2f} s "

@@ -216,14 +216,30 @@ def side_step_metrics(tr: Truth, traj, settle_frac: float = 0.02) -> dict:
 
 
 def tracking_metrics(tr: Truth, traj_cfg) -> dict:
-    """Error of the flown position against the scenario's reference, evaluated
-    at the truth's times (the same trajectory code the ground ran)."""
-    from offboard.trajectory import make_trajectory
+    """Error of the flown position and yaw against the scenario's reference,
+    evaluated at the truth's times (the trajectory object the ground ran):
+    max and RMS overall, per named segment of the trajectory, and at the end."""
+    from offboard.kinds import make_trajectory
     traj = make_trajectory(traj_cfg)
-    ref = np.array([traj.sample(t).p_w for t in tr.t])
+    refs = [traj.sample(t) for t in tr.t]
+    ref = np.array([r.p_w for r in refs])
     err = np.linalg.norm(tr.p_w - ref, axis=1)
+    yaw_err = np.abs((tr.yaw - np.array([r.psi for r in refs]) + np.pi) % (2 * np.pi) - np.pi)
+    segs = []
+    for sg in traj.segments(float(tr.t[-1]) + 1e-9):
+        on = (tr.t >= sg.t_start) & (tr.t < sg.t_end)
+        if on.any():
+            segs.append({"name": sg.name, "t_start_s": sg.t_start, "t_end_s": min(sg.t_end, float(tr.t[-1])),
+                         "max_position_error_m": float(err[on].max()),
+                         "rms_position_error_m": float(np.sqrt(np.mean(err[on] ** 2))),
+                         "max_yaw_error_rad": float(yaw_err[on].max())})
     return {"rms_position_error_m": float(np.sqrt(np.mean(err ** 2))),
-            "max_position_error_m": float(np.max(err))}
+            "max_position_error_m": float(np.max(err)),
+            "rms_yaw_error_rad": float(np.sqrt(np.mean(yaw_err ** 2))),
+            "max_yaw_error_rad": float(yaw_err.max()),
+            "final_position_error_m": float(err[-1]),
+            "final_speed_m_s": float(np.linalg.norm(tr.v_w[-1])),
+            "segments": segs}
 
 
 def weave_error(tr: Truth, traj_cfg) -> tuple[np.ndarray, np.ndarray, list]:
@@ -484,9 +500,6 @@ def _read_json(path: Path) -> dict | None:
         return None
 
 
-SMOOTH_KINDS = ("hover", "weave", "yaw_in_place")       # no jumps: an error against them means something
-
-
 def summarize(run_dir: Path, cfg, vstats: dict | None = None, gstats: dict | None = None,
               vlog: VehicleLog | None = None) -> dict:
     """A run's ``figures``: what flew (``strategy``), the figures that fit its
@@ -503,7 +516,8 @@ def summarize(run_dir: Path, cfg, vstats: dict | None = None, gstats: dict | Non
     tr = vlog.truth
     out: dict = {"flown_s": float(tr.t[-1]), "strategy": strategy_of(cfg)}
     traj = cfg.trajectory
-    if traj.kind in SMOOTH_KINDS:
+    from offboard.kinds import make_trajectory
+    if make_trajectory(traj).continuous:            # no jumps: an error against it means something
         out.update(tracking_metrics(tr, traj))
     if traj.kind == "step":
         out["step"] = step_metrics(tr, traj.start, traj.target, traj.at)
@@ -752,7 +766,7 @@ def _error_panel(ax, tr: Truth, cfg, kind) -> None:
         ax.plot(tr.t, cross * 1000, color="tab:blue", lw=0.9, label="off the line, horizontal (mm)")
         ax.plot(tr.t, vert * 1000, color="tab:orange", lw=0.9, label="off the line, vertical (mm)")
         ax.set_ylabel("deviation from the line (mm)")
-        from offboard.trajectory import make_trajectory
+        from offboard.kinds import make_trajectory
         traj_o = make_trajectory(traj)
         goal = np.array([traj_o.sample(x).p_w for x in tr.t])
         ax2 = ax.twinx()
@@ -766,7 +780,7 @@ def _error_panel(ax, tr: Truth, cfg, kind) -> None:
         ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncols=2,
                   frameon=False, title="step response", title_fontsize=8)
         return
-    from offboard.trajectory import make_trajectory
+    from offboard.kinds import make_trajectory
     traj_o = make_trajectory(traj)
     ref = np.array([traj_o.sample(x).p_w for x in tr.t])
     e = tr.p_w - ref
@@ -780,7 +794,8 @@ def _error_panel(ax, tr: Truth, cfg, kind) -> None:
 
 def _path_panel(ax, tr: Truth, tg, cfg, kind) -> None:
     """The path, as fits the trajectory: along/across the line for steps, the
-    top view at true scale for a weave, the top view in mm about the hover point."""
+    top view in mm about the point for a hover or a yaw in place, the top view at
+    true scale for every path that goes somewhere (the weave, waypoints)."""
     if kind in ("step", "side_steps"):
         along, cross, vert = line_coordinates(tr.p_w, cfg.trajectory.start[:3], cfg.trajectory.target[:3])
         ax.plot(along, cross * 1000, color="tab:blue", lw=0.9, label="horizontal")
@@ -790,7 +805,7 @@ def _path_panel(ax, tr: Truth, tg, cfg, kind) -> None:
         ax.set_ylabel("deviation from the line (mm)")
         ax.set_title("the path about the straight line", fontsize=9)
         ax.legend(fontsize=7, loc="best")
-    elif kind == "weave":
+    elif kind not in ("hover", "yaw_in_place"):      # a path that goes somewhere: true scale
         ax.plot(tr.p_w[:, 0], tr.p_w[:, 1], color="tab:green", lw=0.9, label="flown")
         if tg is not None:
             ax.plot(tg.p_w[:, 0], tg.p_w[:, 1], color="k", ls="--", lw=0.8, label="reference")
