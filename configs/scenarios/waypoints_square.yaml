@@ -1,4 +1,4 @@
-# A 2 m square at 1.5 m height through minimum-snap waypoints, a quarter turn of yaw at each corner (one crossing +-pi), ideal plant.
+# A 2 m square at 1.5 m, minimum snap at rest at each corner, a yaw quarter turn each (one across +-pi).
 duration: 24.0                # s: the plan ends at 20.7 s at these limits; then 3.3 s at rest
 plant: ideal
 trajectory:
