@@ -109,7 +109,8 @@ PURE = ["vehicle_sil.law", "vehicle_sil.onboard", "vehicle_sil.dynamics", "vehic
         "vehicle_sil.link", "vehicle_sil.link_config", "vehicle_sil.wind", "vehicle_sil.attitude",
         "vehicle_sil.seeds", "offboard.trajectory", "offboard.feedforward", "offboard.disturbance",
         "offboard.controller", "offboard.pose_source", "offboard.issgpr", "offboard.l1",
-        "offboard.cascade", "offboard.hyperparams", "offboard.minsnap", "mavlink_dialect.frames"]
+        "offboard.cascade", "offboard.hyperparams", "offboard.minsnap", "offboard.flatness",
+        "mavlink_dialect.frames"]
 FORBIDDEN = {"socket", "time", "select", "pymavlink", "datetime", "threading", "subprocess", "asyncio",
              "selectors", "signal", "multiprocessing"}
 
