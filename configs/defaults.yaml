@@ -76,6 +76,18 @@ control:
   k_theta: [190.0, 190.0, 30.0] # 1/s^2, attitude gain, body x, y, z (paper)
   k_omega: [25.0, 25.0, 10.0]   # 1/s, angular rate gain, body x, y, z (paper)
 
+# What a planned reference may ask of the vehicle (tools/envelope.py checks a plan
+# against these by differential flatness, offboard/flatness.py). Not part of the
+# hashed control section: only the ground's planning reads it. Each limit keeps a
+# margin inside the law's guard of the same name (the loader refuses one outside),
+# so that feedback has room on top of the plan's feedforward.
+planning:
+  u_min: 3.0                  # m/s^2, least thrust a plan may ask: 1.5 x control.u_min (2.0), where the law's 1/u guard bites
+  u_max: 38.0                 # m/s^2, most thrust a plan may ask: 84 % of control.u_max (45.0)
+  tilt_max_deg: 60.0          # deg, largest tilt of body z from world up: 86 % of control.tilt_max_deg (70.0, the levelling override)
+  omega_max: 28.0             # rad/s, per body axis: no law guard bounds the rate; 80 % of a 2000 deg/s (34.9 rad/s) MEMS gyro's full scale (ICM-20689, BMI088), beyond which the law's omega_b reads clipped
+  alpha_max: 340.0            # rad/s^2, per body axis: 85 % of control.alpha_max (400.0, the law's per-axis clamp)
+
 # The idealised plant of eq. sys2 (plant: ideal).
 ideal:
   tau: null                   # 1/s, plant thrust lag rate (udot = -tau (u - u_cmd)); null = no lag (the paper's simulation)

@@ -7,6 +7,8 @@ naming the key, for the command-line front ends to print.
 
 ``shared_hash`` is what the two processes compare at start-up (FL_HELLO): the
 ``control`` section, which both sides of the linearization must agree on.
+The ``planning`` section (what a planned reference may ask, each limit inside
+its ``control`` guard) is read by the ground's planning alone and not hashed.
 """
 from __future__ import annotations
 
@@ -108,6 +110,18 @@ class Control:
     kv: tuple[float, ...] = _f(n=3, rng=(0.0, 1e4))
     k_theta: tuple[float, ...] = _f(n=3, rng=(0.0, 1e5))
     k_omega: tuple[float, ...] = _f(n=3, rng=(0.0, 1e4))
+
+
+@dataclass(frozen=True)
+class Planning:
+    """What a planned reference may ask (tools/envelope.py); each inside its
+    ``control`` guard of the same name (checked on load), not hashed."""
+
+    u_min: float = _f(rng=(0.01, 100.0))
+    u_max: float = _f(rng=(1.0, 1000.0))
+    tilt_max_deg: float = _f(rng=(1.0, 89.0))
+    omega_max: float = _f(rng=(0.01, 1000.0))
+    alpha_max: float = _f(rng=(1.0, 1e5))
 
 
 @dataclass(frozen=True)
@@ -221,6 +235,7 @@ class Config:
     trajectory: Trajectory = _f()
     link: Link = _f()
     control: Control = _f()
+    planning: Planning = _f()
     ideal: Ideal = _f()
     vehicle: Vehicle = _f()
     wind: Wind = _f()
@@ -425,8 +440,8 @@ def _value(f: dataclasses.Field, v: Any, key: str) -> Any:
 
 
 # Section types by their annotation (a string, under ``from __future__ import annotations``).
-_SECTION_CLASSES = {c.__name__: c for c in (Trajectory, LinkDir, Link, Control, Ideal, Vehicle, Wind,
-                                             Learner, L1, Sensors,
+_SECTION_CLASSES = {c.__name__: c for c in (Trajectory, LinkDir, Link, Control, Planning, Ideal, Vehicle,
+                                             Wind, Learner, L1, Sensors,
                                              VehicleProcess, Ground)}
 
 
@@ -442,6 +457,17 @@ def _cross_checks(cfg: Config) -> None:
     dt_us = 1e6 / c.law_rate_hz
     if abs(dt_us - round(dt_us)) > 1e-9 or round(dt_us) % 4:
         raise ConfigError(f"config key 'control.law_rate_hz' = {c.law_rate_hz} must give a tick of a whole multiple of 4 us")
+    pl = cfg.planning
+    if pl.u_min >= pl.u_max:
+        raise ConfigError(f"config key 'planning.u_min' = {pl.u_min} must be below "
+                          f"planning.u_max = {pl.u_max}")
+    if pl.u_min < c.u_min:
+        raise ConfigError(f"config key 'planning.u_min' = {pl.u_min} is below its guard "
+                          f"control.u_min = {c.u_min}")
+    for key in ("u_max", "tilt_max_deg", "alpha_max"):
+        if getattr(pl, key) > getattr(c, key):
+            raise ConfigError(f"config key 'planning.{key}' = {getattr(pl, key)} is above its guard "
+                              f"control.{key} = {getattr(c, key)}")
     tr = cfg.trajectory
     if tr.kind == "yaw_in_place" and tr.yaw_rate_deg_s == 0.0:
         raise ConfigError("config key 'trajectory.yaw_rate_deg_s' must not be 0 for kind yaw_in_place "

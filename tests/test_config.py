@@ -59,6 +59,14 @@ def test_resolved_config_reloads_identically(tmp_path):
     ({"control": {"u_min": 50.0, "u_max": 45.0}}, ["u_min"]),
     ({"control": {"pose_rate_hz": 300.0}}, ["pose_rate_hz", "divide"]),
     ({"plant": "rotors", "vehicle": {"rotor_speed_max": 300.0}}, ["weight"]),
+    # each planning limit inside the law's guard of the same name
+    ({"planning": {"u_max": 46.0}}, ["planning.u_max", "above its guard control.u_max"]),
+    ({"planning": {"tilt_max_deg": 75.0}}, ["planning.tilt_max_deg", "above its guard control.tilt_max_deg"]),
+    ({"planning": {"alpha_max": 500.0}}, ["planning.alpha_max", "above its guard control.alpha_max"]),
+    ({"planning": {"u_min": 1.5}}, ["planning.u_min", "below its guard control.u_min"]),
+    ({"planning": {"u_min": 40.0}}, ["planning.u_min", "below planning.u_max"]),
+    ({"control": {"tilt_max_deg": 50.0}}, ["planning.tilt_max_deg", "control.tilt_max_deg = 50"]),
+    ({"planning": {"omega_max": -1.0}}, ["planning.omega_max", "out of range"]),
 ])
 def test_bad_values_name_the_key(over, words):
     with pytest.raises(ConfigError) as e:
@@ -115,6 +123,20 @@ def test_shared_hash_covers_the_linearization_only():
     assert shared_hash(load_config("hover", {"link": {"uplink_latency_ms": 50}})) == shared_hash(base)
     assert shared_hash(load_config("hover", {"control": {"k3": 191.0}})) != shared_hash(base)
     assert shared_hash(load_config("hover", {"control": {"tau_u": 10.0}})) != shared_hash(base)
+    # the planning limits are the ground's alone
+    planned = load_config("hover", {"planning": {"tilt_max_deg": 45.0, "u_max": 30.0}})
+    assert shared_hash(planned) == shared_hash(base) and config_hash(planned) != config_hash(base)
+
+
+def test_planning_defaults_keep_a_margin_inside_the_guards():
+    """80-90 % of each guard (1.5 x the low-thrust one), as defaults.yaml says."""
+    c = load_config("hover")
+    p, g = c.planning, c.control
+    assert 0.8 <= p.u_max / g.u_max <= 0.9
+    assert 0.8 <= p.tilt_max_deg / g.tilt_max_deg <= 0.9
+    assert 0.8 <= p.alpha_max / g.alpha_max <= 0.9
+    assert p.u_min == 1.5 * g.u_min
+    assert p.omega_max == pytest.approx(0.8 * 2000.0 * 3.14159265 / 180.0, rel=0.01)
 
 
 def test_every_default_has_a_comment():
