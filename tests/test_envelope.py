@@ -13,7 +13,8 @@ import pytest
 from configs.schema import load_config
 from offboard.flatness import flat_state
 from offboard.minsnap import MinSnap
-from offboard.trajectory import Reference, make_trajectory
+from offboard.kinds import make_trajectory
+from offboard.trajectory import Reference
 from tools.envelope import EXEMPT, check, interval, rotor_thrusts
 from vehicle_sil.dynamics import Mixer
 
@@ -154,9 +155,9 @@ def test_the_span_checked():
     assert "over t = 2.00 .. 6.00 s, sampled every 10 ms (401 samples)" in env.table()
     env = check(p, load_config("hover"), dt=0.01, t_start=3.0, t_end=4.0)
     assert (env.t_start, env.t_end) == (3.0, 4.0) and all(3.0 <= q.t <= 4.0 for q in env.peaks)
-    # the weave: no segments, within the limits on the rotor plant it flies
+    # the weave: its segments are its circuits; within the limits on the rotor plant it flies
     env = check(make_trajectory(cfg.trajectory), cfg, dt=0.01)
-    assert env.ok and all(q.segment is None for q in env.peaks)
+    assert env.ok and all(q.segment == "hover" or q.segment.startswith("circuit ") for q in env.peaks)
     assert 30.0 < {q.quantity: q for q in env.peaks}["tilt"].value < 40.0
 
 

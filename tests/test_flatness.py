@@ -27,7 +27,8 @@ from offboard import flatness
 from offboard.cascade import attitude_target, rotmat_to_quat
 from offboard.flatness import CONVENTIONS, flat_state
 from offboard.minsnap import MinSnap
-from offboard.trajectory import Reference, make_trajectory
+from offboard.kinds import make_trajectory
+from offboard.trajectory import Reference
 from vehicle_sil.dynamics import IdealPlant
 from vehicle_sil.law import alpha_z_yaw, world_frame_law
 

@@ -131,11 +131,21 @@ def _num(v: float) -> str:
     return f"{v:.0f}" if a >= 100.0 else f"{v:.1f}" if a >= 10.0 else f"{v:.2f}"
 
 
+def _segments(traj, t_end: float):
+    """A trajectory kind's segments up to ``t_end`` (``segments(t_end)``, the
+    interface of :mod:`offboard.trajectory`), or a plan's own tuple."""
+    segs = getattr(traj, "segments", None)
+    return segs(t_end) if callable(segs) else segs
+
+
 def interval(traj, cfg) -> tuple[float, float]:
-    """``(t_start, t_end)`` a trajectory is checked over: a planner's own
-    ``t0`` (else its first segment's start, else 0) to its ``t_end`` (else
-    ``t_start + duration``), or, for a reference that runs for ever (hover,
-    the weave), the flight: 0 to ``cfg.duration``."""
+    """``(t_start, t_end)`` a trajectory is checked over: for a trajectory kind
+    (offboard.kinds: what a scenario flies), the whole flight, 0 to
+    ``cfg.duration``; for a bare plan, its own ``t0`` (else its first
+    segment's start, else 0) to its ``t_end`` (else ``t_start + duration``),
+    or, for a reference that runs for ever, 0 to ``cfg.duration``."""
+    if callable(getattr(traj, "segments", None)):
+        return 0.0, float(cfg.duration)
     segs = getattr(traj, "segments", None)
     t0 = getattr(traj, "t0", None)
     if t0 is None:
@@ -224,7 +234,7 @@ def check(traj, cfg, dt: float = 0.002, *, exempt: bool = False,
     refs = [traj.sample(float(t)) for t in ts]
     F = flatness.flat_state(refs, cfg.control.gravity, convention=convention)
     r = flatness.reference_arrays(refs)
-    segs = getattr(traj, "segments", None)
+    segs = _segments(traj, t1)
     pl = cfg.planning
     peaks: list[Peak] = []
 

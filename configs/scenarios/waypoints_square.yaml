@@ -1,4 +1,4 @@
-# A 2 m square at 1.5 m, minimum snap at rest at each corner, a yaw quarter turn each (one across +-pi).
+# A 2 m minimum-snap square at 1.5 m, a yaw quarter turn at each corner.
 duration: 24.0                # s: the plan ends at 20.7 s at these limits; then 3.3 s at rest
 plant: ideal
 trajectory:

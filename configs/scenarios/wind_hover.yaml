@@ -1,4 +1,4 @@
-# Hover in the fans' steady wind with the L1 estimate: the link sweep's second flight.
+# Hover in the fans' steady wind, L1 compensating: the link sweep's second flight.
 # At the centre of the fan wind field (no turbulence), the L1 estimate
 # compensating the push.
 duration: 8.0
