@@ -72,3 +72,35 @@ def test_waypoints_square_flies_and_ends_at_rest_on_the_last_waypoint(tmp_path):
     assert s["final_position_error_m"] < 0.010 and s["final_speed_m_s"] < 0.01
     assert s["max_position_error_m"] < 0.010
     assert [sg["name"] for sg in s["segments"]] == ["hover", "leg 1", "leg 2", "leg 3", "leg 4", "hold"]
+
+
+FAST = ["--set", "trajectory.times=[1.6,2.2,2.8,3.4]"]       # 2 m legs in 0.6 s: far past the envelope
+
+
+def _quadfl(*args):
+    import subprocess
+    import sys
+    return subprocess.run([sys.executable, "-m", "tools.quadfl", *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_an_infeasible_trajectory_is_refused_before_take_off(tmp_path):
+    p = _quadfl("fly", "waypoints_square", *FAST, "--quiet", "--out", str(tmp_path / "x"))
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert "breaks the flight envelope: angular acceleration" in p.stderr and "(leg 2)" in p.stderr
+    assert "--allow-infeasible" in p.stderr
+    assert not (tmp_path / "x").exists()                 # neither process started, nothing written
+    p = _quadfl("fly", "waypoints_square", *FAST, "--duration", "2", "--quiet", "--allow-infeasible",
+                "--out", str(tmp_path / "y"))
+    assert p.returncode == 0, p.stderr
+
+
+def test_traj_check_prints_the_envelope_table():
+    p = _quadfl("traj", "check", "waypoints_square")
+    assert p.returncode == 0 and p.stdout.rstrip().endswith("within every limit"), p.stdout
+    for q in ("speed", "jerk", "snap", "thrust max", "tilt", "body rate", "angular acceleration"):
+        assert q in p.stdout
+    p = _quadfl("traj", "check", "waypoints_square", *FAST)
+    assert p.returncode == 1 and "OVER" in p.stdout
+    p = _quadfl("traj", "check", "r1_step")
+    assert p.returncode == 0 and "exempt (discontinuous by design)" in p.stdout

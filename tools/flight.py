@@ -63,10 +63,14 @@ def _forward(stream, prefix_filter, sink, lines: list) -> None:
 
 def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | None = None,
         speed: float | None = None, gcs: str | None = None, quiet: bool = False,
-        plot: bool = True, overwrite: bool = False) -> dict:
+        plot: bool = True, overwrite: bool = False, allow_infeasible: bool = False) -> dict:
     """Fly one scenario with both processes; return the summary (also written).
-    ``out`` must be new or empty (:func:`prepare_out`): a run folder holds one run."""
+    ``out`` must be new or empty (:func:`prepare_out`): a run folder holds one run.
+    A trajectory that breaks the flight envelope is refused before either
+    process starts (:func:`preflight`), unless ``allow_infeasible``."""
     cfg = load_config(scenario, overrides)
+    if not allow_infeasible:
+        preflight(cfg, scenario)
     prepare_out(out, overwrite)
     cfg_path = out / "config.yaml"
     cfg_path.write_text(dump_yaml(cfg))
@@ -259,6 +263,29 @@ def print_summary(out: Path, s: dict) -> None:
     if f.get("warning"):
         print(f"  {f['warning']}")
     print(f"files: {out}/ ({', '.join(f for f in RUN_FILES if (out / f).exists())})")
+
+
+PREFLIGHT_DT_S = 0.01        # s, sampling of the pre-flight envelope check (quadfl traj check: 2 ms)
+
+
+def preflight(cfg, scenario: str = "") -> None:
+    """The flight envelope, checked before take-off (tools/envelope.py): a
+    trajectory whose flat outputs break a planning limit is refused with one
+    line naming the quantity, its peak, the limit, the time and the segment.
+    Steps and side steps jump by design and are exempt."""
+    from offboard.kinds import make_trajectory
+    from tools.envelope import check
+
+    try:
+        traj = make_trajectory(cfg.trajectory)
+    except ValueError as e:
+        raise FlyError(f"trajectory: {e}") from None
+    if not traj.continuous:
+        return
+    env = check(traj, cfg, dt=PREFLIGHT_DT_S)
+    if not env.ok:
+        raise FlyError(f"the trajectory breaks the flight envelope: {env.error_line()} "
+                       f"(quadfl traj check {scenario or 'SCENARIO'} shows it all; --allow-infeasible flies it anyway)")
 
 
 RUN_FILES = ("config.yaml", "summary.json", "vehicle.tlog", "offboard.tlog", "vehicle_stats.json",

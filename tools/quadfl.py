@@ -68,6 +68,24 @@ def _r3(args, out: Path, over: dict) -> int:
     return 0
 
 
+def _traj(args) -> int:
+    """``quadfl traj check``: the envelope table; exit 1 if a limit is broken."""
+    from offboard.kinds import make_trajectory
+    from tools.envelope import check
+
+    cfg = load_config(args.scenario, parse_set(args.set))
+    if not args.dt > 0:
+        raise ConfigError(f"--dt must be > 0, got {args.dt}")
+    try:
+        traj = make_trajectory(cfg.trajectory)
+    except ValueError as e:
+        raise ConfigError(f"trajectory: {e}") from None
+    env = check(traj, cfg, dt=args.dt, exempt=not traj.continuous)
+    print(f"{args.scenario}: {cfg.trajectory.kind} trajectory, {cfg.plant} plant, controller {cfg.controller}")
+    print(env.table())
+    return 0 if env.ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="quadfl", description=DESCRIPTION)
     add_version(ap)
@@ -81,6 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--speed", type=float, help="lockstep: cap at this many times real time")
     f.add_argument("--out", type=Path, help="run folder, new or empty (default: a new runs/<scenario>-<time>)")
     f.add_argument("--overwrite", action="store_true", help="empty the --out folder first if it holds a run")
+    f.add_argument("--allow-infeasible", action="store_true",
+                   help="fly a trajectory that breaks the flight envelope (quadfl traj check) anyway")
     f.add_argument("--gcs", help="also stream to a ground station: udpout:HOST:PORT")
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     f.add_argument("--quiet", action="store_true",
@@ -109,6 +129,13 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--overwrite", action="store_true", help="empty the --out folder first if it holds a run")
     d.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep", help=CLOCK_HELP)
     sub.add_parser("scenarios", help="list the shipped scenarios, one a line, with what each flies")
+    t = sub.add_parser("traj", help="look at a scenario's trajectory before flying it")
+    tsub = t.add_subparsers(dest="traj_cmd", required=True)
+    tc = tsub.add_parser("check", help="the flight envelope: each peak (speed to angular acceleration, "
+                         "rotor thrusts on the rotor plant) against its planning limit")
+    tc.add_argument("scenario", help="scenario YAML, by path or shipped name")
+    tc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
+    tc.add_argument("--dt", type=float, default=0.002, help="s, sampling step (default 0.002, the law period)")
     logtools.add_commands(sub)                       # log dump, plot, link-trace
     return ap
 
@@ -132,7 +159,7 @@ def main(argv=None) -> int:
             raise ConfigError(f"--speed must be > 0, got {args.speed}")
         out = args.out or default_out(args.scenario)
         s = fly(args.scenario, out, args.clock, over, speed=args.speed, gcs=args.gcs, quiet=args.quiet,
-                overwrite=args.overwrite)
+                overwrite=args.overwrite, allow_infeasible=args.allow_infeasible)
         print_summary(out, s)
         return 0
     if args.cmd == "experiment":
@@ -172,6 +199,8 @@ def main(argv=None) -> int:
         print_summary(out, s)
         print(f"figure: {out / 'flight.png'}")
         return 0
+    if args.cmd == "traj":
+        return _traj(args)
     if args.cmd == "scenarios":
         print_scenarios()
         return 0
