@@ -104,3 +104,11 @@ def test_traj_check_prints_the_envelope_table():
     assert p.returncode == 1 and "OVER" in p.stdout
     p = _quadfl("traj", "check", "r1_step")
     assert p.returncode == 0 and "exempt (discontinuous by design)" in p.stdout
+
+
+def test_traj_plot_draws_the_trajectory(tmp_path):
+    for sc in ("waypoints_square", "r1_step"):
+        out = tmp_path / f"{sc}.png"
+        p = _quadfl("traj", "plot", sc, "--out", str(out))
+        assert p.returncode == 0 and p.stdout.strip() == f"figure: {out}" and not p.stderr, p.stderr
+        assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000

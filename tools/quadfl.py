@@ -69,7 +69,8 @@ def _r3(args, out: Path, over: dict) -> int:
 
 
 def _traj(args) -> int:
-    """``quadfl traj check``: the envelope table; exit 1 if a limit is broken."""
+    """``quadfl traj check``: the envelope table, exit 1 if a limit is broken;
+    ``quadfl traj plot``: the trajectory's figure."""
     from offboard.kinds import make_trajectory
     from tools.envelope import check
 
@@ -80,6 +81,12 @@ def _traj(args) -> int:
         traj = make_trajectory(cfg.trajectory)
     except ValueError as e:
         raise ConfigError(f"trajectory: {e}") from None
+    if args.traj_cmd == "plot":
+        from tools.trajplot import plot_trajectory
+        out = plot_trajectory(traj, cfg, args.out, f"{args.scenario}: {cfg.trajectory.kind} trajectory",
+                              dt=args.dt)
+        print(f"figure: {out}")
+        return 0
     env = check(traj, cfg, dt=args.dt, exempt=not traj.continuous)
     print(f"{args.scenario}: {cfg.trajectory.kind} trajectory, {cfg.plant} plant, controller {cfg.controller}")
     print(env.table())
@@ -136,6 +143,12 @@ def build_parser() -> argparse.ArgumentParser:
     tc.add_argument("scenario", help="scenario YAML, by path or shipped name")
     tc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     tc.add_argument("--dt", type=float, default=0.002, help="s, sampling step (default 0.002, the law period)")
+    tp = tsub.add_parser("plot", help="draw the path in 3D with its waypoints, p, v, a, j, s over time and "
+                         "the envelope against the planning limits")
+    tp.add_argument("scenario", help="scenario YAML, by path or shipped name")
+    tp.add_argument("--out", type=Path, required=True, help="the PNG to write")
+    tp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
+    tp.add_argument("--dt", type=float, default=0.01, help="s, sampling step of the plot (default 0.01)")
     logtools.add_commands(sub)                       # log dump, plot, link-trace
     return ap
 
