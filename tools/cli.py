@@ -101,6 +101,17 @@ def run_main(prog: str, main: Callable[[], int],
         print(f"{prog}: internal error: {type(e).__name__}: {e} (set QUADFL_DEBUG=1 for the traceback)",
               file=sys.stderr)
         code = 70
+    if code == EXIT_INTERRUPTED:
+        # interrupted: the line is said and every log closed (the nodes close theirs).
+        # Leave now: a normal interpreter exit after a KeyboardInterrupt could report
+        # death by SIGINT (-2) instead of 130, measured on about half of the runs
+        # interrupted during a flight's start-up (tests/test_cli.py).
+        for f in (sys.stdout, sys.stderr):
+            try:
+                f.flush()
+            except Exception:  # noqa: BLE001 - a closed or broken pipe: nothing more to say
+                pass
+        os._exit(code)
     sys.exit(code)
 
 
