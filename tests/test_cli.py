@@ -181,7 +181,9 @@ def check_interrupted(prog, code, err, what, delay=None):
         # milliseconds): nothing printed, as for any program
         assert lines == [], f"{what}: {err}"
         return
-    if delay is not None and delay < 0.05 and in_interpreter_start(err):
+    if in_interpreter_start(err):
+        # the interpreter's own start-up (site), before any of our code: it usually ends
+        # within 50 ms, but on a loaded machine it was seen still running at 50 ms
         return
     assert "Traceback" not in err, f"{what}:\n{err}"
     assert code == 130, f"{what}: exit {code}\n{err}"

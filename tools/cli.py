@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import errno
 import os
-import signal
+import _signal as signal  # the builtin: no enum module to import before the handler is in place
 import sys
 from collections.abc import Callable
 
