@@ -32,7 +32,8 @@ trajectory_kinds:             # each kind's own keys and their defaults; a scena
     yaw_rate_deg_s: 120.0     # deg/s (paper: 120 deg/s)
     turns: 4.0                # revolutions (paper: 4)
   waypoints:                  # a minimum-snap path (degree 9, continuous through snap) from start at rest through waypoints to the last at rest (offboard/minsnap.py)
-    waypoints: [[0.0, 0.0, 1.0, 0.0]] # rows x, y, z (m, world ENU), yaw (rad); a first row equal to start is dropped
+    waypoints: null           # rows x, y, z (m, world ENU), yaw (rad); a first row equal to start is dropped; give these or file, not both
+    file: null                # or a file of them, relative to the YAML naming it: .yaml (waypoints: rows, times: optional) or .csv (header x,y,z,yaw and optionally t: the times)
     times: null               # s, arrival time at each waypoint; null: allocated from the limits below, then scaled to meet them
     at: 1.0                   # s, when the path leaves start
     max_speed: 1.0            # m/s, peak speed of the allocated plan (a gentle indoor default)
@@ -41,6 +42,11 @@ trajectory_kinds:             # each kind's own keys and their defaults; a scena
     max_yaw_accel_deg_s2: 180.0  # deg/s^2
     yaw_mode: short           # short: each turn the short way round (across +-pi); absolute: to the angle as written
     stop_at_waypoints: false  # false: one plan through all, velocity free at the waypoints (corners rounded, overshoot); true: at rest at each (straight legs)
+  samples:                    # timed positions from a CSV (a planner's output, a recorded flight) fitted with a spline of degree 9, continuous through snap, at rest at both ends (offboard/samples.py)
+    file: null                # the CSV, relative to the YAML naming it: header t,x,y,z and optionally yaw (s, m, rad); t increasing, its first row at start
+    at: 1.0                   # s, when the first sample is flown (the file's times are shifted to begin here)
+    smoothing: null           # s; null: the fit passes through every sample; a time: a smoothing fit for noisy or rounded data (wiggles of this period are halved, shorter ones smoothed out)
+    tolerance_m: 0.01         # m, the farthest the fit may be from a sample (and start from the first sample); beyond: refused, naming the row
 
 link:
   uplink_latency_ms: 10.0     # ground -> vehicle (the radio); issue 2 default

@@ -1,11 +1,18 @@
 """A recorded run as both replay tools read it: its telemetry log and the
-resolved configuration it was flown with (``config.yaml`` beside the log)."""
+resolved configuration it was flown with (``config.yaml`` beside the log).
+
+The input files the run read (the trajectory's file, link traces) are named
+absolutely in ``config.yaml``, and copied into the run folder with their
+sha256 in ``summary.json`` (``run.inputs``); a replay reads the copies, so a
+run folder replays anywhere, whatever became of the originals."""
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 
 import mavlink_dialect as md
-from configs.schema import Config, ConfigError, load_config
+from configs.schema import Config, ConfigError, input_files, load_config
 from mavlink_dialect.tlog import TlogError, read_tlog
 
 VEHICLE_LOG = "vehicle"     # vehicle.tlog: the link as the vehicle saw it, and SIM_TRUTH
@@ -67,6 +74,37 @@ def load_recording(tlog: str | Path, config: str | Path | None = None,
                                  f"scenario's name)")
     try:
         cfg = load_config(cfg_path)
+        copies = copied_inputs(tlog.parent, cfg)
+        if copies:
+            cfg = load_config(cfg_path, copies)
     except ConfigError as e:
         raise RecordingError(f"replay needs the run's configuration: {e}") from None
     return cfg, records
+
+
+def copied_inputs(run_dir: Path, cfg: Config) -> dict:
+    """Overrides pointing each input file of ``cfg`` at its copy in
+    ``run_dir`` (``summary.json``'s ``run.inputs``: the key, the path the run
+    read, the copy's name, its sha256), for the keys whose path is the one the
+    run read; a copy whose content is not the recorded one is refused."""
+    try:
+        inputs = json.loads((run_dir / "summary.json").read_text())["run"]["inputs"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}                          # no summary (a run by hand, or cut short): the paths as named
+    named = dict(input_files(cfg))
+    over: dict = {}
+    for e in inputs if isinstance(inputs, list) else []:
+        if not isinstance(e, dict) or not e.get("copied_as") or named.get(e.get("key")) != e.get("path"):
+            continue
+        copy = run_dir / e["copied_as"]
+        if not copy.is_file():
+            continue
+        if hashlib.sha256(copy.read_bytes()).hexdigest() != e.get("sha256"):
+            raise RecordingError(f"{copy}: not the file the run read ({e['key']}): its sha256 differs from "
+                                 f"the one summary.json records")
+        node = over
+        *parents, last = e["key"].split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[last] = str(copy.resolve())
+    return over

@@ -18,13 +18,14 @@ import difflib
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Mapping
 
 import yaml
 
-from configs import DEFAULTS, SCENARIO_DIR
+from configs import CONFIG_DIR, DEFAULTS, SCENARIO_DIR
 
 
 class ConfigError(ValueError):
@@ -43,7 +44,10 @@ STRATEGIES = {
 # Each field carries its validation in metadata: ``rng`` = (lo, hi) inclusive,
 # ``choices`` = allowed strings, ``n`` = vector length, ``nonzero`` = a vector
 # that must not be zero, ``nullable`` = may be null, ``items`` = a list of
-# mappings, each validated as that dataclass (keys ``where[i].name``).
+# mappings, each validated as that dataclass (keys ``where[i].name``),
+# ``path`` = a file path, relative to the YAML file that names it and made
+# absolute on load (:func:`resolve_paths`), ``copy`` = an input file a run
+# folder keeps a copy of (:func:`input_files`).
 
 def _f(**meta: Any) -> Any:
     return dataclasses.field(metadata=meta)
@@ -90,12 +94,17 @@ class YawInPlaceKeys:
     turns: float = _f(rng=(0.0, 1000.0))
 
 
+WAYPOINT_FILE_SUFFIXES = (".yaml", ".yml", ".csv")
+
+
 @dataclass(frozen=True)
 class WaypointsKeys:
     """A minimum-snap path through waypoints (offboard/minsnap.py), from
-    ``start`` at rest to the last waypoint at rest."""
+    ``start`` at rest to the last waypoint at rest; the waypoints inline or
+    in a ``file`` (YAML or CSV, offboard/trajfiles.py), exactly one of the two."""
 
-    waypoints: tuple = _f(rows=4, rng=(-1e4, 1e4))
+    waypoints: tuple | None = _f(rows=4, rng=(-1e4, 1e4), nullable=True)
+    file: str | None = _f(nullable=True, path=True, copy=True)
     times: tuple | None = _f(seq=True, rng=(0.0, 1e6), nullable=True)
     at: float = _f(rng=(0.0, 1e6))
     max_speed: float = _f(rng=(0.01, 100.0))
@@ -105,6 +114,34 @@ class WaypointsKeys:
     yaw_mode: str = _f(choices=("short", "absolute"))
     stop_at_waypoints: bool = _f()
 
+    def __post_init__(self):
+        if (self.waypoints is None) == (self.file is None):
+            both = "not both" if self.file is not None else "one of them"
+            raise ConfigError(f"trajectory kind 'waypoints' takes its waypoints inline (trajectory.waypoints) "
+                              f"or from a file (trajectory.file: YAML or CSV), {both}")
+        if self.file is not None and Path(self.file).suffix.lower() not in WAYPOINT_FILE_SUFFIXES:
+            raise ConfigError(f"config key 'trajectory.file' = {self.file!r}: a waypoints file ends in "
+                              f"{', '.join(WAYPOINT_FILE_SUFFIXES)}")
+
+
+@dataclass(frozen=True)
+class SamplesKeys:
+    """Timed positions from a CSV (``t,x,y,z[,yaw]``) fitted with a spline
+    continuous through snap (offboard/samples.py), entered and left at rest."""
+
+    file: str | None = _f(nullable=True, path=True, copy=True)
+    at: float = _f(rng=(0.0, 1e6))
+    smoothing: float | None = _f(rng=(1e-3, 1e3), nullable=True)
+    tolerance_m: float = _f(rng=(1e-6, 10.0))
+
+    def __post_init__(self):
+        if self.file is None:
+            raise ConfigError("config key 'trajectory.file' must name the CSV of samples (t,x,y,z[,yaw]) "
+                              "for trajectory kind 'samples'")
+        if Path(self.file).suffix.lower() != ".csv":
+            raise ConfigError(f"config key 'trajectory.file' = {self.file!r}: the samples file is a CSV "
+                              f"(ends in .csv)")
+
 
 TRAJECTORY_KINDS: dict[str, type] = {
     "hover": HoverKeys,
@@ -113,6 +150,7 @@ TRAJECTORY_KINDS: dict[str, type] = {
     "weave": WeaveKeys,
     "yaw_in_place": YawInPlaceKeys,
     "waypoints": WaypointsKeys,
+    "samples": SamplesKeys,
 }
 
 
@@ -152,7 +190,7 @@ class LinkDir:
     overhead_bytes: float = _f(rng=(0.0, 1000.0))
     queue_limit_bytes: float | None = _f(rng=(1.0, 1e9), nullable=True)
     blackouts: tuple = _f(pairs=True, rng=(0.0, 1e6))
-    trace: str | None = _f(nullable=True, path=True)
+    trace: str | None = _f(nullable=True, path=True, copy=True)
 
 
 @dataclass(frozen=True)
@@ -452,17 +490,23 @@ def _convert_trajectory(data: Mapping, where: str) -> Trajectory:
     return Trajectory(kind, start, _convert(TRAJECTORY_KINDS[kind], rest, where))
 
 
+def _chosen_kind(kind: Any, layers: list) -> Any:
+    """The trajectory kind the layers choose over ``kind`` (the last
+    ``trajectory.kind`` given wins), unchecked."""
+    for layer in layers:
+        t = layer.get("trajectory") if isinstance(layer, Mapping) else None
+        if isinstance(t, Mapping) and "kind" in t:
+            kind = t["kind"]
+    return kind
+
+
 def _trajectory_defaults(base: dict, layers: list) -> None:
     """Give ``base['trajectory']`` the defaults of the kind the layers choose
     (the last ``trajectory.kind`` given wins), so that merging checks each key
     against that kind; a key of another kind is an error naming the kind."""
     kinds = base.pop("trajectory_kinds")
     tr = base["trajectory"]
-    kind = tr["kind"]
-    for layer in layers:
-        t = layer.get("trajectory") if isinstance(layer, Mapping) else None
-        if isinstance(t, Mapping) and "kind" in t:
-            kind = t["kind"]
+    kind = _chosen_kind(tr["kind"], layers)
     if not isinstance(kind, str) or kind not in TRAJECTORY_KINDS:
         hint = _did_you_mean(str(kind), TRAJECTORY_KINDS, "") if isinstance(kind, str) else ""
         raise ConfigError(f"config key 'trajectory.kind' must be one of {', '.join(TRAJECTORY_KINDS)}, "
@@ -617,16 +661,83 @@ def _cross_checks(cfg: Config) -> None:
         raise ConfigError(f"vehicle: rotors give {t_max:.1f} N at most, less than the weight {v.mass * c.gravity:.1f} N")
 
 
+# ----------------------------------------------------------------- paths ---
+# A path key (``path=True``) is relative to the YAML file that names it: a
+# scenario's to the scenario's folder, defaults.yaml's to configs/, and the
+# overrides given as a mapping (``--set``, which no file names) to the
+# current folder. Each is made absolute on load, so a resolved config.yaml
+# (a run folder's) names every file absolutely and flies from any folder.
+
+def _absolute(v: str, base: Path) -> str:
+    return os.path.abspath(os.path.join(base, os.path.expanduser(v)))
+
+
+def _resolve(data: Any, cls: type, base: Path, kinds: list[str]) -> Any:
+    if not isinstance(data, Mapping):
+        return data                                 # not a mapping: left for validation to name
+    own = {f.name: f for f in fields(cls)}
+    out = dict(data)
+    for k, v in data.items():
+        f = own.get(k)
+        if cls is Trajectory and k not in ("kind", "start"):
+            f = next((g for kd in kinds for g in fields(TRAJECTORY_KINDS[kd]) if g.name == k), None)
+        if f is None:
+            continue                                # an unknown key: named by the merge
+        section = _SECTION_CLASSES.get(f.type)
+        if section is not None:
+            out[k] = _resolve(v, section, base, kinds)
+        elif f.metadata.get("path") and isinstance(v, str) and v:
+            out[k] = _absolute(v, base)
+    return out
+
+
+def resolve_paths(layer: Mapping, base: str | Path, kind: str | None = None) -> dict:
+    """``layer`` (a scenario's keys, or overrides) with every path key, a
+    non-empty string, made absolute against the folder ``base`` (``~``
+    expanded); a trajectory key is a path if it is one of ``kind`` (any kind
+    when ``kind`` is None or unknown). Anything else is left as it is."""
+    kinds = [kind] if kind in TRAJECTORY_KINDS else list(TRAJECTORY_KINDS)
+    return _resolve(layer, Config, Path(base), kinds)
+
+
+def input_files(cfg: Config) -> list[tuple[str, str]]:
+    """``(key, path)`` of each input file ``cfg`` names (the ``copy=True``
+    path keys that are set: the trajectory's file, the link traces), in
+    schema order; keys dotted as a scenario writes them (``trajectory.file``)."""
+    out: list[tuple[str, str]] = []
+
+    def walk(obj: Any, where: str) -> None:
+        if isinstance(obj, Trajectory):
+            obj = obj.params                        # the kind's keys are written flat
+        for f in fields(obj):
+            v = getattr(obj, f.name)
+            if dataclasses.is_dataclass(v):
+                walk(v, f"{where}{f.name}.")
+            elif f.metadata.get("copy") and v is not None:
+                out.append((f"{where}{f.name}", v))
+
+    walk(cfg, "")
+    return out
+
+
 def load_config(scenario: str | Path | None = None, overrides: Mapping | None = None) -> Config:
     """Load ``defaults.yaml``, merge a scenario (path or shipped name) and
-    ``overrides`` (a nested mapping, e.g. from ``--set``), validate, return."""
+    ``overrides`` (a nested mapping, e.g. from ``--set``), validate, return.
+    Path keys are relative to the file that names them (the scenario's
+    folder; ``overrides``: the current folder) and come back absolute."""
     base = _read_yaml(DEFAULTS, "defaults file")
-    layers = []
+    layers, folders = [], []
     if scenario is not None:
-        layers.append(_read_yaml(resolve_scenario(scenario), "scenario"))
+        path = resolve_scenario(scenario)
+        layers.append(_read_yaml(path, "scenario"))
+        folders.append(Path(os.path.abspath(path)).parent)
     if overrides:
         layers.append(overrides)
+        folders.append(Path.cwd())
     _trajectory_defaults(base, layers)
+    kind = _chosen_kind(base["trajectory"]["kind"], layers)
+    base = resolve_paths(base, CONFIG_DIR, kind)
+    layers = [resolve_paths(layer, folder, kind) for layer, folder in zip(layers, folders)]
     data = base
     for layer in layers:
         data = _merge(data, layer, "")

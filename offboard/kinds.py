@@ -10,6 +10,7 @@ the same names.
 from __future__ import annotations
 
 from offboard.trajectory import Hover, SideSteps, Step, Weave, YawInPlace
+from offboard.samples import Samples
 from offboard.waypoints import Waypoints
 
 KINDS = {
@@ -19,6 +20,7 @@ KINDS = {
     "weave": Weave,
     "yaw_in_place": YawInPlace,
     "waypoints": Waypoints,
+    "samples": Samples,
 }
 
 

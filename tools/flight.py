@@ -138,7 +138,31 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     return finish_run(out, cfg, clock, wall, plot=plot)
 
 
+def copy_inputs(out: Path, cfg) -> list[dict]:
+    """Copy each input file the run used (the trajectory's file, link traces:
+    ``configs.schema.input_files``) into the run folder as ``KEY.EXT``
+    (``trajectory.file.csv``), so that the folder replays anywhere; one entry
+    per file for ``summary.json``: the key, the path the run read, the copy's
+    name and its sha256."""
+    import hashlib
+
+    from configs.schema import input_files
+
+    entries = []
+    for key, path in input_files(cfg):
+        src = Path(path)
+        entry = {"key": key, "path": str(src), "copied_as": None, "sha256": None}
+        if src.is_file():
+            name = key + src.suffix.lower()
+            shutil.copyfile(src, out / name)
+            entry["copied_as"] = name
+            entry["sha256"] = hashlib.sha256((out / name).read_bytes()).hexdigest()
+        entries.append(entry)
+    return entries
+
+
 def finish_run(out: Path, cfg, clock: str, wall_s: float, plot: bool = True) -> dict:
+    inputs = copy_inputs(out, cfg)
     vstats = json.loads((out / "vehicle_stats.json").read_text())
     gstats = json.loads((out / "offboard_stats.json").read_text())
     vlog = load_vehicle_log(out / "vehicle.tlog")
@@ -150,7 +174,7 @@ def finish_run(out: Path, cfg, clock: str, wall_s: float, plot: bool = True) -> 
                 "plant": cfg.plant, "controller": cfg.controller, "strategy": st["strategy"],
                 "compensation": cfg.compensation, "disturbance_dynamics": st["disturbance_dynamics"],
                 "speed_sim_per_wall": vstats.get("speed"), "wall_s_total": wall_s,
-                "vehicle": vstats, "ground": gstats},
+                "inputs": inputs, "vehicle": vstats, "ground": gstats},
         "provenance": {"commit": commit(), **versions()},
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -15,8 +15,8 @@ from pathlib import Path  # noqa: E402
 
 import yaml  # noqa: E402
 
-from configs.schema import (ConfigError, load_config, merge_overrides, scenario_description,  # noqa: E402
-                            shipped_scenarios)
+from configs.schema import (ConfigError, load_config, merge_overrides, resolve_paths,  # noqa: E402
+                            scenario_description, shipped_scenarios)
 from tools import experiments as ex  # noqa: E402
 from tools import experiments_r3 as r3  # noqa: E402
 from tools import logtools  # noqa: E402
@@ -42,6 +42,7 @@ def _r3(args, out: Path, over: dict) -> int:
             raise ConfigError(f"--config {args.config}: not valid YAML") from None
         if not isinstance(extra, dict):
             raise ConfigError(f"--config {args.config}: must be a mapping of keys")
+        extra = resolve_paths(extra, args.config.absolute().parent)   # its paths: relative to it
         over = merge_overrides(extra, over)
     try:
         seeds = [int(x) for x in args.seeds.split(",") if x.strip()]
