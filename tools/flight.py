@@ -286,7 +286,9 @@ def print_summary(out: Path, s: dict) -> None:
               f"max {lat['max']:.0f} us, {r['vehicle']['counters']['late_ticks']} late ticks")
     if f.get("warning"):
         print(f"  {f['warning']}")
-    print(f"files: {out}/ ({', '.join(f for f in RUN_FILES if (out / f).exists())})")
+    names = [f for f in RUN_FILES if (out / f).exists()]
+    names += sorted(p.name for p in out.iterdir() if p.is_file() and p.name not in RUN_FILES)   # copied inputs
+    print(f"files: {out}/ ({', '.join(names)})")
 
 
 PREFLIGHT_DT_S = 0.01        # s, sampling of the pre-flight envelope check (quadfl traj check: 2 ms)
