@@ -31,6 +31,36 @@ trajectory_kinds:             # each kind's own keys and their defaults; a scena
     ramp: 2.0                 # s, smooth rate ramp up and down (continuous through psi_ddot's rate)
     yaw_rate_deg_s: 120.0     # deg/s (paper: 120 deg/s)
     turns: 4.0                # revolutions (paper: 4)
+  circle:                     # a circle through start, entered from hover and left back to hover at start by the weave's time warp (offboard/shapes.py)
+    radius: 1.0               # m
+    plane: xy                 # xy | xz | yz: the plane's axes e1, e2 are x, y | x, z | y, z
+    start_angle_deg: -90.0    # deg, where start lies on the circle about its centre, from e1 towards e2: -90 puts the centre radius along +e2 and leaves start along +e1
+    direction: ccw            # ccw: from e1 towards e2 | cw
+    peak_speed: 1.0           # m/s, the speed along the path at full rate (after the warp)
+    laps: 1.0                 # turns at full rate (whole laps end back at start)
+    at: 1.0                   # s, when the warp in begins
+    ramp: 2.0                 # s, the smooth warp in and out (septic smoothstep rate: continuous through snap)
+    yaw_mode: hold            # hold: start's yaw | tangent (plane xy): turn with the path, keeping start's offset from it
+  lemniscate:                 # Gerono's figure-eight centred on start, p = start + a sin(th) e1 + b sin(2 th) e2 (offboard/shapes.py)
+    a: 1.5                    # m, half-width along e1
+    b: 0.75                   # m, half-width of each lobe along e2 (a / 2: the classic proportions)
+    plane: xy                 # xy | xz | yz: e1, e2 are x, y | x, z | y, z
+    peak_speed: 1.0           # m/s, the speed along the path at full rate, reached as it crosses the centre
+    laps: 1.0                 # figure-eights at full rate (whole laps end back at start)
+    at: 1.0                   # s, when the warp in begins
+    ramp: 2.0                 # s, the smooth warp in and out
+    yaw_mode: hold            # hold | tangent (plane xy; nose first with start yaw atan2(2 b, a))
+  helix:                      # the circle rising along the axis its plane leaves out (z for xy, y for xz, x for yz) (offboard/shapes.py)
+    radius: 1.0               # m
+    rise_per_lap: 0.5         # m per lap along +n (negative: descends); it ends laps * rise_per_lap from start
+    plane: xy                 # xy | xz | yz
+    start_angle_deg: -90.0    # deg, as for circle
+    direction: ccw            # ccw | cw
+    peak_speed: 1.0           # m/s, along the path (the helix's, rise included) at full rate
+    laps: 2.0                 # turns at full rate
+    at: 1.0                   # s, when the warp in begins
+    ramp: 2.0                 # s, the smooth warp in and out
+    yaw_mode: hold            # hold | tangent (plane xy)
   waypoints:                  # a minimum-snap path (degree 9, continuous through snap) from start at rest through waypoints to the last at rest (offboard/minsnap.py)
     waypoints: [[0.0, 0.0, 1.0, 0.0]] # rows x, y, z (m, world ENU), yaw (rad); a first row equal to start is dropped
     times: null               # s, arrival time at each waypoint; null: allocated from the limits below, then scaled to meet them

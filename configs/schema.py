@@ -91,6 +91,52 @@ class YawInPlaceKeys:
 
 
 @dataclass(frozen=True)
+class CircleKeys:
+    """A circle through ``start``, entered from hover and left back to hover
+    (offboard/shapes.py)."""
+
+    radius: float = _f(rng=(0.01, 1e4))
+    plane: str = _f(choices=("xy", "xz", "yz"))
+    start_angle_deg: float = _f(rng=(-360.0, 360.0))
+    direction: str = _f(choices=("ccw", "cw"))
+    peak_speed: float = _f(rng=(0.01, 100.0))
+    laps: float = _f(rng=(0.01, 1e4))
+    at: float = _f(rng=(0.0, 1e6))
+    ramp: float = _f(rng=(0.01, 100.0))
+    yaw_mode: str = _f(choices=("hold", "tangent"))
+
+
+@dataclass(frozen=True)
+class LemniscateKeys:
+    """Gerono's figure-eight centred on ``start`` (offboard/shapes.py)."""
+
+    a: float = _f(rng=(0.01, 1e4))
+    b: float = _f(rng=(0.01, 1e4))
+    plane: str = _f(choices=("xy", "xz", "yz"))
+    peak_speed: float = _f(rng=(0.01, 100.0))
+    laps: float = _f(rng=(0.01, 1e4))
+    at: float = _f(rng=(0.0, 1e6))
+    ramp: float = _f(rng=(0.01, 100.0))
+    yaw_mode: str = _f(choices=("hold", "tangent"))
+
+
+@dataclass(frozen=True)
+class HelixKeys:
+    """The circle, rising along the axis its plane leaves out (offboard/shapes.py)."""
+
+    radius: float = _f(rng=(0.01, 1e4))
+    rise_per_lap: float = _f(rng=(-1e4, 1e4))
+    plane: str = _f(choices=("xy", "xz", "yz"))
+    start_angle_deg: float = _f(rng=(-360.0, 360.0))
+    direction: str = _f(choices=("ccw", "cw"))
+    peak_speed: float = _f(rng=(0.01, 100.0))
+    laps: float = _f(rng=(0.01, 1e4))
+    at: float = _f(rng=(0.0, 1e6))
+    ramp: float = _f(rng=(0.01, 100.0))
+    yaw_mode: str = _f(choices=("hold", "tangent"))
+
+
+@dataclass(frozen=True)
 class WaypointsKeys:
     """A minimum-snap path through waypoints (offboard/minsnap.py), from
     ``start`` at rest to the last waypoint at rest."""
@@ -112,6 +158,9 @@ TRAJECTORY_KINDS: dict[str, type] = {
     "side_steps": SideStepsKeys,
     "weave": WeaveKeys,
     "yaw_in_place": YawInPlaceKeys,
+    "circle": CircleKeys,
+    "lemniscate": LemniscateKeys,
+    "helix": HelixKeys,
     "waypoints": WaypointsKeys,
 }
 

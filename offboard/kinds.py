@@ -9,6 +9,7 @@ the same names.
 """
 from __future__ import annotations
 
+from offboard.shapes import Circle, Helix, Lemniscate
 from offboard.trajectory import Hover, SideSteps, Step, Weave, YawInPlace
 from offboard.waypoints import Waypoints
 
@@ -18,6 +19,9 @@ KINDS = {
     "side_steps": SideSteps,
     "weave": Weave,
     "yaw_in_place": YawInPlace,
+    "circle": Circle,
+    "lemniscate": Lemniscate,
+    "helix": Helix,
     "waypoints": Waypoints,
 }
 

@@ -110,7 +110,7 @@ PURE = ["vehicle_sil.law", "vehicle_sil.onboard", "vehicle_sil.dynamics", "vehic
         "vehicle_sil.seeds", "offboard.trajectory", "offboard.feedforward", "offboard.disturbance",
         "offboard.controller", "offboard.pose_source", "offboard.issgpr", "offboard.l1",
         "offboard.cascade", "offboard.hyperparams", "offboard.minsnap", "offboard.kinds", "offboard.flatness",
-        "offboard.waypoints", "mavlink_dialect.frames"]
+        "offboard.waypoints", "offboard.shapes", "mavlink_dialect.frames"]
 FORBIDDEN = {"socket", "time", "select", "pymavlink", "datetime", "threading", "subprocess", "asyncio",
              "selectors", "signal", "multiprocessing"}
 
