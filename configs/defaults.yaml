@@ -1,7 +1,8 @@
 # Every default of quadfl lives here, once. A scenario file overrides any of
 # these keys; a key that is not here is an error. Units are SI unless the key
 # name says otherwise; each number states where it comes from.
-duration: 7.0                 # s, simulated flight length
+duration: 7.0                 # s, simulated flight length; or auto: the trajectory's end (when its motion ends) + settle_s, resolved by quadfl fly into the run's config.yaml (the processes started by hand need --duration)
+settle_s: 3.0                 # s, flown after the trajectory's end with duration: auto: 5.7 time constants of the slowest closed-loop mode (x, y: s = -1.91 +- 2.63j from control.k1..k4), so an error left at the end decays to 0.3 %
 plant: ideal                  # ideal (eq. sys2: thrust lag, angular acceleration applied directly) | rotors
 controller: fl                # fl (the paper's body-frame law) | so3 (cascaded, Fresk and Nikolakopoulos 2013) | reduced (cascaded, Brescianini and D'Andrea 2020)
 seed: 1                       # one seed; each purpose (sensor noise, link, wind) draws its own stream from it

@@ -43,7 +43,8 @@ STRATEGIES = {
 # Each field carries its validation in metadata: ``rng`` = (lo, hi) inclusive,
 # ``choices`` = allowed strings, ``n`` = vector length, ``nonzero`` = a vector
 # that must not be zero, ``nullable`` = may be null, ``items`` = a list of
-# mappings, each validated as that dataclass (keys ``where[i].name``).
+# mappings, each validated as that dataclass (keys ``where[i].name``), ``auto`` =
+# may also be the string "auto" (``duration``: resolve_duration).
 
 def _f(**meta: Any) -> Any:
     return dataclasses.field(metadata=meta)
@@ -348,7 +349,8 @@ class Ground:
 
 @dataclass(frozen=True)
 class Config:
-    duration: float = _f(rng=(0.01, 1e6))
+    duration: float | str = _f(rng=(0.01, 1e6), auto=True)     # s, or "auto": resolve_duration()
+    settle_s: float = _f(rng=(0.0, 1e6))
     plant: str = _f(choices=("ideal", "rotors"))
     controller: str = _f(choices=("fl", "so3", "reduced"))
     seed: int = _f(rng=(0, 2**63 - 1))
@@ -552,6 +554,10 @@ def _check_range(v: float, key: str, rng: tuple[float, float] | None) -> None:
 def _value(f: dataclasses.Field, v: Any, key: str) -> Any:
     meta = f.metadata
     typ = f.type
+    if meta.get("auto") and isinstance(v, str):          # duration: auto (resolve_duration)
+        if v != "auto":
+            raise ConfigError(f"config key '{key}' must be a number or 'auto', got {v!r}")
+        return v
     section = _SECTION_CLASSES.get(typ)
     if section is not None:
         if not isinstance(v, Mapping):
@@ -685,6 +691,44 @@ def load_config(scenario: str | Path | None = None, overrides: Mapping | None = 
     cfg = _convert(Config, data, "")
     _cross_checks(cfg)
     return cfg
+
+
+# ------------------------------------------------------- duration: auto ---
+# ``duration: auto`` flies a trajectory to its end and ``settle_s`` beyond. The
+# trajectory objects are the ground's (offboard/kinds.py), which configs may not
+# import: the front end builds the trajectory and hands its end to
+# resolve_duration before it writes a run's config.yaml; the two processes
+# started by hand need a number (fixed_duration).
+
+def resolve_duration(cfg: Config, motion_end_s: float) -> Config:
+    """``cfg`` with ``duration: auto`` resolved to ``motion_end_s`` (the
+    trajectory's ``duration``: when its motion ends, s) plus ``settle_s``;
+    a ``cfg`` with a number as it is. A trajectory whose motion never ends
+    (the weave: inf) or that never moves (hover: 0) is a ConfigError naming
+    the key."""
+    if cfg.duration != "auto":
+        return cfg
+    end = float(motion_end_s)
+    kind = cfg.trajectory.kind
+    if not math.isfinite(end):
+        raise ConfigError(f"config key 'duration' = 'auto' needs a trajectory that comes to rest; kind "
+                          f"'{kind}' never does: give duration in s")
+    if not end > 0.0:
+        raise ConfigError(f"config key 'duration' = 'auto' needs a trajectory that moves; kind '{kind}' "
+                          f"holds still from the start: give duration in s")
+    d = end + cfg.settle_s
+    _check_range(d, "duration", next(f for f in fields(Config) if f.name == "duration").metadata["rng"])
+    return dataclasses.replace(cfg, duration=d)
+
+
+def fixed_duration(cfg: Config) -> float:
+    """``cfg.duration`` in s, for a process started by hand: ``auto`` is a
+    ConfigError saying to give ``--duration`` (only the front end, which
+    builds the trajectory, resolves it)."""
+    if cfg.duration == "auto":
+        raise ConfigError("config key 'duration' is 'auto', which only quadfl fly resolves (from the "
+                          "trajectory's end): give --duration S (quadfl traj check shows the value)")
+    return float(cfg.duration)
 
 
 def to_dict(cfg: Any) -> Any:

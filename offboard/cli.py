@@ -9,7 +9,7 @@ if __name__ == "__main__":              # python -m offboard.cli (as quadfl fly 
 import argparse  # noqa: E402
 import sys  # noqa: E402
 
-from configs.schema import load_config  # noqa: E402
+from configs.schema import fixed_duration, load_config  # noqa: E402
 from tools.cli import add_version, parse_set, run_main, write_stats  # noqa: E402
 from tools.procnet import udp_peer_alive  # noqa: E402
 
@@ -48,6 +48,7 @@ def main(argv=None) -> int:
     if args.seed is not None:
         over["seed"] = args.seed
     cfg = load_config(args.config, over)
+    fixed_duration(cfg)                 # duration: auto is quadfl fly's to resolve: here, --duration
     from offboard.node import GroundNode, parse_udpout
     node = GroundNode(cfg, parse_udpout(args.vehicle), args.out, timesync=args.timesync, peer_alive=udp_peer_alive)
     try:

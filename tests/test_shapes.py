@@ -1,5 +1,7 @@
 """The closed shapes (offboard/shapes.py: ``circle``, ``lemniscate``,
-``helix``), built through the registry from the configuration.
+``helix``), built through the registry from the configuration, and
+``duration: auto`` (configs/schema.py resolve_duration, resolved by the front
+end, refused by the processes started by hand).
 
 Derivatives are checked against central finite differences with the
 tolerance of tests/test_trajectory.py (its module docstring), away from the
@@ -8,14 +10,19 @@ at those ends, continuity is checked directly."""
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
+import yaml
 
-from configs.schema import ConfigError, load_config
+from configs.schema import ConfigError, dump_yaml, fixed_duration, load_config, resolve_duration
 from offboard.kinds import KINDS, make_trajectory
 from offboard.shapes import Circle, Helix, Lemniscate
 from test_trajectory import H_BOUND, POS, YAW, check_all_derivatives, jumps, times_away_from
+from tools.envelope import check
+from tools.flight import fly, with_duration
 
 START = [1.0, -2.0, 1.5, 0.4]
 
@@ -87,6 +94,12 @@ def test_every_variant_has_the_one_interface(variant):
     assert np.abs(np.concatenate([r.v_w, r.a_w, r.j_w, r.s_w])).max() == 0.0 and r.psi_dot == r.psi_ddot == 0.0
 
 
+def test_the_figure_eight_scenario_segments():
+    tr = make_trajectory(load_config("figure_eight").trajectory)
+    assert [s.name for s in tr.segments(tr.duration + 3.0)] == ["hover", "entry", "lap 1", "lap 2", "exit",
+                                                                 "hold"]
+
+
 # ----------------------------------------------------------- smoothness ---
 
 def test_each_derivative_is_the_rate_of_the_one_below(variant):
@@ -155,6 +168,21 @@ def test_the_peak_speed_is_met(variant):
     if isinstance(tr, Circle):
         full = (ts >= tr.at + tr.ramp) & (ts <= tr.stop)
         np.testing.assert_allclose(speed[full], tr.peak_speed, rtol=1e-12)
+
+
+def test_figure_eight_speed_and_envelope():
+    """The shipped figure-eight peaks at 2 m/s within 1 %, as it crosses its
+    centre, and passes the envelope check."""
+    cfg = with_duration(load_config("figure_eight"))
+    tr = make_trajectory(cfg.trajectory)
+    assert (tr.a, tr.b, tr.peak_speed, tr.laps) == (1.5, 0.75, 2.0, 2.0)
+    ts = np.linspace(0.0, tr.duration, 20001)
+    refs = [tr.sample(t) for t in ts]
+    speed = np.array([np.linalg.norm(r.v_w) for r in refs])
+    assert speed.max() == pytest.approx(2.0, rel=0.01)
+    i = int(np.argmax(speed))
+    assert np.linalg.norm(refs[i].p_w - cfg.trajectory.start[:3]) < 0.01
+    assert check(tr, cfg).ok
 
 
 # ------------------------------------------------------------- geometry ---
@@ -258,6 +286,92 @@ def test_a_shape_that_cannot_fly_is_a_line_naming_the_key(keys, words):
 def test_bad_keys_are_refused_on_load(keys, words):
     with pytest.raises(ConfigError, match=words):
         load_config(None, {"trajectory": keys})
+
+
+# --------------------------------------------------------- duration: auto ---
+
+def test_duration_auto_resolves_to_the_end_plus_settle():
+    cfg = load_config("figure_eight")
+    assert cfg.duration == "auto" and cfg.settle_s == 3.0
+    end = make_trajectory(cfg.trajectory).duration
+    assert with_duration(cfg).duration == end + 3.0
+    assert with_duration(load_config("figure_eight", {"settle_s": 0.5})).duration == end + 0.5
+    assert with_duration(load_config("figure_eight", {"duration": 4.0})).duration == 4.0
+    assert resolve_duration(load_config("r1_step"), 99.0) == load_config("r1_step")
+    # step kinds end at their (last) step: auto flies settle_s after it
+    assert with_duration(load_config("r1_step", {"duration": "auto"})).duration == 1.0 + 3.0
+    assert with_duration(load_config("r3_yaw", {"duration": "auto"})).duration == pytest.approx(
+        make_trajectory(load_config("r3_yaw").trajectory).duration + 3.0)
+
+
+@pytest.mark.parametrize("scenario, words", [("r3_weave", "kind 'weave' never does"),
+                                             ("hover", "kind 'hover' holds still")])
+def test_duration_auto_needs_a_trajectory_that_ends(scenario, words):
+    cfg = load_config(scenario, {"duration": "auto"})
+    with pytest.raises(ConfigError, match=words) as e:
+        with_duration(cfg)
+    assert "config key 'duration'" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_duration_auto_on_load_and_in_config_yaml(tmp_path):
+    with pytest.raises(ConfigError, match="'duration' must be a number or 'auto', got 'soon'"):
+        load_config("hover", {"duration": "soon"})
+    with pytest.raises(ConfigError, match="duration.*out of range"):
+        load_config("hover", {"duration": 0.0})
+    cfg = load_config("figure_eight")
+    assert yaml.safe_load(dump_yaml(cfg))["duration"] == "auto"
+    with pytest.raises(ConfigError, match="give --duration"):
+        fixed_duration(cfg)
+    assert fixed_duration(with_duration(cfg)) == with_duration(cfg).duration
+
+
+def _run(*args, timeout=120):
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_the_processes_by_hand_need_duration(tmp_path):
+    """``vehicle-sil run`` and ``offboard run`` on a scenario with duration
+    auto end at once with one line saying to give --duration (only quadfl
+    fly, which builds the trajectory, resolves it)."""
+    for args in (["-m", "vehicle_sil.cli", "run", "--config", "figure_eight", "--port", "0",
+                  "--out", str(tmp_path / "v.tlog")],
+                 ["-m", "offboard.cli", "run", "--config", "figure_eight", "--vehicle", "udpout:127.0.0.1:9",
+                  "--out", str(tmp_path / "g.tlog")]):
+        p = _run(*args)
+        assert p.returncode == 2, p.stderr
+        lines = p.stderr.strip().splitlines()
+        assert len(lines) == 1 and "'duration' is 'auto'" in lines[0] and "give --duration" in lines[0], lines
+    assert not (tmp_path / "v.tlog").exists() and not (tmp_path / "g.tlog").exists()
+
+
+def test_quadfl_says_what_auto_resolves_to_or_why_not(tmp_path):
+    p = _run("-m", "tools.quadfl", "traj", "check", "figure_eight")
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "duration: auto = 16.33 s (the trajectory's end) + 3 s (settle_s) = 19.33 s" in p.stdout
+    assert p.stdout.rstrip().endswith("within every limit")
+    p = _run("-m", "tools.quadfl", "fly", "r3_weave", "--set", "duration=auto", "--quiet",
+             "--out", str(tmp_path / "w"))
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert "config key 'duration'" in p.stderr and "weave" in p.stderr
+    assert not (tmp_path / "w").exists()
+
+
+# ------------------------------------------------------------- closed loop ---
+
+def test_figure_eight_flies_to_its_end_and_records_the_duration(tmp_path):
+    """Closed loop, lockstep, ideal plant, 10 ms links: the run's config.yaml
+    holds the resolved duration (the end plus settle_s) and repeats the run;
+    every segment is reported, the error stays within a few centimetres (the
+    link's delay is most of it) and the vehicle ends at rest at start."""
+    s = fly("figure_eight", tmp_path / "run", quiet=True, plot=False)["figures"]
+    written = load_config(tmp_path / "run" / "config.yaml")
+    tr = make_trajectory(written.trajectory)
+    assert written.duration == pytest.approx(tr.duration + 3.0, abs=1e-12)
+    assert written == with_duration(load_config("figure_eight"))
+    assert s["flown_s"] == pytest.approx(written.duration, abs=0.004)     # to the last law tick
+    assert [sg["name"] for sg in s["segments"]] == ["hover", "entry", "lap 1", "lap 2", "exit", "hold"]
+    assert s["max_position_error_m"] < 0.05 and s["rms_position_error_m"] < 0.03
+    assert s["final_position_error_m"] < 0.002 and s["final_speed_m_s"] < 0.01
 
 
 # ----------------------------------------------------------------- teeth ---

@@ -16,7 +16,7 @@ import threading
 import time
 from pathlib import Path
 
-from configs.schema import config_hash, dump_yaml, load_config
+from configs.schema import ConfigError, config_hash, dump_yaml, load_config, resolve_duration
 from tools.provenance import commit, versions
 from tools.report import load_vehicle_log, plot_flight, strategy_text, summarize
 
@@ -68,7 +68,7 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     ``out`` must be new or empty (:func:`prepare_out`): a run folder holds one run.
     A trajectory that breaks the flight envelope is refused before either
     process starts (:func:`preflight`), unless ``allow_infeasible``."""
-    cfg = load_config(scenario, overrides)
+    cfg = with_duration(load_config(scenario, overrides))
     if not allow_infeasible:
         preflight(cfg, scenario)
     prepare_out(out, overwrite)
@@ -266,6 +266,21 @@ def print_summary(out: Path, s: dict) -> None:
 
 
 PREFLIGHT_DT_S = 0.01        # s, sampling of the pre-flight envelope check (quadfl traj check: 2 ms)
+
+
+def with_duration(cfg):
+    """``cfg`` with ``duration: auto`` resolved (configs.schema.resolve_duration:
+    the trajectory's end plus ``settle_s``), as the run's config.yaml records
+    it; a number is kept. A trajectory that cannot be built, or never ends,
+    is a ConfigError in one line."""
+    if cfg.duration != "auto":
+        return cfg
+    from offboard.kinds import make_trajectory
+    try:
+        traj = make_trajectory(cfg.trajectory)
+    except ValueError as e:
+        raise ConfigError(f"trajectory: {e}") from None
+    return resolve_duration(cfg, traj.duration)
 
 
 def preflight(cfg, scenario: str = "") -> None:

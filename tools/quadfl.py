@@ -21,7 +21,7 @@ from tools import experiments as ex  # noqa: E402
 from tools import experiments_r3 as r3  # noqa: E402
 from tools import logtools  # noqa: E402
 from tools.cli import add_link_options, add_version, link_overrides, parse_set, run_main  # noqa: E402
-from tools.flight import FlyError, default_out, fly, prepare_out, print_summary  # noqa: E402
+from tools.flight import FlyError, default_out, fly, prepare_out, print_summary, with_duration  # noqa: E402
 
 DESCRIPTION = ("quadfl: feedback-linearizing quadrotor control flown over a real MAVLink link. "
                "'quadfl fly SCENARIO' starts the two processes (vehicle-sil run and offboard run) on free "
@@ -73,15 +73,19 @@ def _traj(args) -> int:
     from offboard.kinds import make_trajectory
     from tools.envelope import check
 
-    cfg = load_config(args.scenario, parse_set(args.set))
+    given = load_config(args.scenario, parse_set(args.set))
     if not args.dt > 0:
         raise ConfigError(f"--dt must be > 0, got {args.dt}")
+    cfg = with_duration(given)
     try:
         traj = make_trajectory(cfg.trajectory)
     except ValueError as e:
         raise ConfigError(f"trajectory: {e}") from None
     env = check(traj, cfg, dt=args.dt, exempt=not traj.continuous)
     print(f"{args.scenario}: {cfg.trajectory.kind} trajectory, {cfg.plant} plant, controller {cfg.controller}")
+    if given.duration == "auto":
+        print(f"duration: auto = {traj.duration:.2f} s (the trajectory's end) + {cfg.settle_s:g} s (settle_s) "
+              f"= {cfg.duration:.2f} s")
     print(env.table())
     return 0 if env.ok else 1
 

@@ -9,7 +9,7 @@ if __name__ == "__main__":              # python -m vehicle_sil.cli (as quadfl f
 import argparse  # noqa: E402
 import sys  # noqa: E402
 
-from configs.schema import ConfigError, load_config, merge_overrides  # noqa: E402
+from configs.schema import ConfigError, fixed_duration, load_config, merge_overrides  # noqa: E402
 from tools.cli import (add_link_options, add_version, bind_udp, link_overrides, parse_set,  # noqa: E402
                        run_main, write_stats)
 from tools.procnet import udp_peer_alive  # noqa: E402
@@ -67,6 +67,7 @@ def main(argv=None) -> int:
     if args.seed is not None:
         over["seed"] = args.seed
     cfg = load_config(args.config, over)
+    fixed_duration(cfg)                 # duration: auto is quadfl fly's to resolve: here, --duration
     if args.speed is not None and not args.speed > 0:
         raise ConfigError(f"--speed must be > 0, got {args.speed}")
     gcs = _gcs(args.gcs)

@@ -40,7 +40,7 @@ import numpy as np
 
 import mavlink_dialect as md
 from mavlink_dialect import frames
-from configs.schema import Config, shared_hash
+from configs.schema import Config, fixed_duration, shared_hash
 from mavlink_dialect.tlog import TlogWriter
 from mavlink_dialect.wire import Receiver, load_key, strip_signature, validate
 from vehicle_sil.attitude import ATTITUDE_LAWS
@@ -122,7 +122,7 @@ class VehicleNode:
         self.tick_us = int(round(1e6 / c.law_rate_hz))
         self.dt = self.tick_us * 1e-6
         self.pose_div = int(round(c.law_rate_hz / c.pose_rate_hz))
-        self.n_ticks = int(round(cfg.duration * 1e6 / self.tick_us))
+        self.n_ticks = int(round(fixed_duration(cfg) * 1e6 / self.tick_us))   # auto: a one-line error
         self.P = law_params(c, self.dt)
         self.plant = make_plant(cfg)
         self.disturbance = make_disturbance(cfg)
