@@ -1,7 +1,8 @@
 # Every default of quadfl lives here, once. A scenario file overrides any of
 # these keys; a key that is not here is an error. Units are SI unless the key
 # name says otherwise; each number states where it comes from.
-duration: 7.0                 # s, simulated flight length
+duration: 7.0                 # s, simulated flight length; or auto: the trajectory's end (when its motion ends) + settle_s, resolved by quadfl fly into the run's config.yaml (the processes started by hand need --duration)
+settle_s: 3.0                 # s, flown after the trajectory's end with duration: auto: 5.7 time constants of the slowest closed-loop mode (x, y: s = -1.91 +- 2.63j from control.k1..k4), so an error left at the end decays to 0.3 %
 plant: ideal                  # ideal (eq. sys2: thrust lag, angular acceleration applied directly) | rotors
 controller: fl                # fl (the paper's body-frame law) | so3 (cascaded, Fresk and Nikolakopoulos 2013) | reduced (cascaded, Brescianini and D'Andrea 2020)
 seed: 1                       # one seed; each purpose (sensor noise, link, wind) draws its own stream from it
@@ -10,7 +11,7 @@ compensation: none            # the ground's acceleration error model f_e: none 
 disturbance_dynamics: true    # feed f_e_dot and f_e_ddot forward through s_ff (false: the paper's ablation, f_e_dot = f_e_ddot = 0)
 
 trajectory:
-  kind: hover                 # hover | step | side_steps | weave | yaw_in_place (each kind's keys: trajectory_kinds below)
+  kind: hover                 # hover | step | side_steps | weave | yaw_in_place | waypoints | samples | circle | lemniscate | helix (each kind's keys: trajectory_kinds below)
   start: [0.0, 0.0, 0.0, 0.0] # x, y, z (m, world ENU), yaw (rad): the vehicle starts hovering here
 
 trajectory_kinds:             # each kind's own keys and their defaults; a scenario writes them flat under trajectory:, and a key its kind does not have is an error
@@ -31,6 +32,36 @@ trajectory_kinds:             # each kind's own keys and their defaults; a scena
     ramp: 2.0                 # s, smooth rate ramp up and down (continuous through psi_ddot's rate)
     yaw_rate_deg_s: 120.0     # deg/s (paper: 120 deg/s)
     turns: 4.0                # revolutions (paper: 4)
+  circle:                     # a circle through start, entered from hover and left back to hover at start by the weave's time warp (offboard/shapes.py)
+    radius: 1.0               # m
+    plane: xy                 # xy | xz | yz: the plane's axes e1, e2 are x, y | x, z | y, z
+    start_angle_deg: -90.0    # deg, where start lies on the circle about its centre, from e1 towards e2: -90 puts the centre radius along +e2 and leaves start along +e1
+    direction: ccw            # ccw: from e1 towards e2 | cw
+    peak_speed: 1.0           # m/s, the speed along the path at full rate (after the warp)
+    laps: 1.0                 # turns at full rate (whole laps end back at start)
+    at: 1.0                   # s, when the warp in begins
+    ramp: 2.0                 # s, the smooth warp in and out (septic smoothstep rate: continuous through snap)
+    yaw_mode: hold            # hold: start's yaw | tangent (plane xy): turn with the path, keeping start's offset from it
+  lemniscate:                 # Gerono's figure-eight centred on start, p = start + a sin(th) e1 + b sin(2 th) e2 (offboard/shapes.py)
+    a: 1.5                    # m, half-width along e1
+    b: 0.75                   # m, half-width of each lobe along e2 (a / 2: the classic proportions)
+    plane: xy                 # xy | xz | yz: e1, e2 are x, y | x, z | y, z
+    peak_speed: 1.0           # m/s, the speed along the path at full rate, reached as it crosses the centre
+    laps: 1.0                 # figure-eights at full rate (whole laps end back at start)
+    at: 1.0                   # s, when the warp in begins
+    ramp: 2.0                 # s, the smooth warp in and out
+    yaw_mode: hold            # hold | tangent (plane xy; nose first with start yaw atan2(2 b, a))
+  helix:                      # the circle rising along the axis its plane leaves out (z for xy, y for xz, x for yz) (offboard/shapes.py)
+    radius: 1.0               # m
+    rise_per_lap: 0.5         # m per lap along +n (negative: descends); it ends laps * rise_per_lap from start
+    plane: xy                 # xy | xz | yz
+    start_angle_deg: -90.0    # deg, as for circle
+    direction: ccw            # ccw | cw
+    peak_speed: 1.0           # m/s, along the path (the helix's, rise included) at full rate
+    laps: 2.0                 # turns at full rate
+    at: 1.0                   # s, when the warp in begins
+    ramp: 2.0                 # s, the smooth warp in and out
+    yaw_mode: hold            # hold | tangent (plane xy)
   waypoints:                  # a minimum-snap path (degree 9, continuous through snap) from start at rest through waypoints to the last at rest (offboard/minsnap.py)
     waypoints: null           # rows x, y, z (m, world ENU), yaw (rad); a first row equal to start is dropped; give these or file, not both
     file: null                # or a file of them, relative to the YAML naming it: .yaml (waypoints: rows, times: optional) or .csv (header x,y,z,yaw and optionally t: the times)

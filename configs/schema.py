@@ -48,6 +48,7 @@ STRATEGIES = {
 # ``path`` = a file path, relative to the YAML file that names it and made
 # absolute on load (:func:`resolve_paths`), ``copy`` = an input file a run
 # folder keeps a copy of (:func:`input_files`).
+# ``auto`` = may also be the string "auto" (``duration``: resolve_duration).
 
 def _f(**meta: Any) -> Any:
     return dataclasses.field(metadata=meta)
@@ -95,6 +96,52 @@ class YawInPlaceKeys:
 
 
 WAYPOINT_FILE_SUFFIXES = (".yaml", ".yml", ".csv")
+
+
+@dataclass(frozen=True)
+class CircleKeys:
+    """A circle through ``start``, entered from hover and left back to hover
+    (offboard/shapes.py)."""
+
+    radius: float = _f(rng=(0.01, 1e4))
+    plane: str = _f(choices=("xy", "xz", "yz"))
+    start_angle_deg: float = _f(rng=(-360.0, 360.0))
+    direction: str = _f(choices=("ccw", "cw"))
+    peak_speed: float = _f(rng=(0.01, 100.0))
+    laps: float = _f(rng=(0.01, 1e4))
+    at: float = _f(rng=(0.0, 1e6))
+    ramp: float = _f(rng=(0.01, 100.0))
+    yaw_mode: str = _f(choices=("hold", "tangent"))
+
+
+@dataclass(frozen=True)
+class LemniscateKeys:
+    """Gerono's figure-eight centred on ``start`` (offboard/shapes.py)."""
+
+    a: float = _f(rng=(0.01, 1e4))
+    b: float = _f(rng=(0.01, 1e4))
+    plane: str = _f(choices=("xy", "xz", "yz"))
+    peak_speed: float = _f(rng=(0.01, 100.0))
+    laps: float = _f(rng=(0.01, 1e4))
+    at: float = _f(rng=(0.0, 1e6))
+    ramp: float = _f(rng=(0.01, 100.0))
+    yaw_mode: str = _f(choices=("hold", "tangent"))
+
+
+@dataclass(frozen=True)
+class HelixKeys:
+    """The circle, rising along the axis its plane leaves out (offboard/shapes.py)."""
+
+    radius: float = _f(rng=(0.01, 1e4))
+    rise_per_lap: float = _f(rng=(-1e4, 1e4))
+    plane: str = _f(choices=("xy", "xz", "yz"))
+    start_angle_deg: float = _f(rng=(-360.0, 360.0))
+    direction: str = _f(choices=("ccw", "cw"))
+    peak_speed: float = _f(rng=(0.01, 100.0))
+    laps: float = _f(rng=(0.01, 1e4))
+    at: float = _f(rng=(0.0, 1e6))
+    ramp: float = _f(rng=(0.01, 100.0))
+    yaw_mode: str = _f(choices=("hold", "tangent"))
 
 
 @dataclass(frozen=True)
@@ -149,6 +196,9 @@ TRAJECTORY_KINDS: dict[str, type] = {
     "side_steps": SideStepsKeys,
     "weave": WeaveKeys,
     "yaw_in_place": YawInPlaceKeys,
+    "circle": CircleKeys,
+    "lemniscate": LemniscateKeys,
+    "helix": HelixKeys,
     "waypoints": WaypointsKeys,
     "samples": SamplesKeys,
 }
@@ -337,7 +387,8 @@ class Ground:
 
 @dataclass(frozen=True)
 class Config:
-    duration: float = _f(rng=(0.01, 1e6))
+    duration: float | str = _f(rng=(0.01, 1e6), auto=True)     # s, or "auto": resolve_duration()
+    settle_s: float = _f(rng=(0.0, 1e6))
     plant: str = _f(choices=("ideal", "rotors"))
     controller: str = _f(choices=("fl", "so3", "reduced"))
     seed: int = _f(rng=(0, 2**63 - 1))
@@ -547,6 +598,10 @@ def _check_range(v: float, key: str, rng: tuple[float, float] | None) -> None:
 def _value(f: dataclasses.Field, v: Any, key: str) -> Any:
     meta = f.metadata
     typ = f.type
+    if meta.get("auto") and isinstance(v, str):          # duration: auto (resolve_duration)
+        if v != "auto":
+            raise ConfigError(f"config key '{key}' must be a number or 'auto', got {v!r}")
+        return v
     section = _SECTION_CLASSES.get(typ)
     if section is not None:
         if not isinstance(v, Mapping):
@@ -747,6 +802,44 @@ def load_config(scenario: str | Path | None = None, overrides: Mapping | None = 
     cfg = _convert(Config, data, "")
     _cross_checks(cfg)
     return cfg
+
+
+# ------------------------------------------------------- duration: auto ---
+# ``duration: auto`` flies a trajectory to its end and ``settle_s`` beyond. The
+# trajectory objects are the ground's (offboard/kinds.py), which configs may not
+# import: the front end builds the trajectory and hands its end to
+# resolve_duration before it writes a run's config.yaml; the two processes
+# started by hand need a number (fixed_duration).
+
+def resolve_duration(cfg: Config, motion_end_s: float) -> Config:
+    """``cfg`` with ``duration: auto`` resolved to ``motion_end_s`` (the
+    trajectory's ``duration``: when its motion ends, s) plus ``settle_s``;
+    a ``cfg`` with a number as it is. A trajectory whose motion never ends
+    (the weave: inf) or that never moves (hover: 0) is a ConfigError naming
+    the key."""
+    if cfg.duration != "auto":
+        return cfg
+    end = float(motion_end_s)
+    kind = cfg.trajectory.kind
+    if not math.isfinite(end):
+        raise ConfigError(f"config key 'duration' = 'auto' needs a trajectory that comes to rest; kind "
+                          f"'{kind}' never does: give duration in s")
+    if not end > 0.0:
+        raise ConfigError(f"config key 'duration' = 'auto' needs a trajectory that moves; kind '{kind}' "
+                          f"holds still from the start: give duration in s")
+    d = end + cfg.settle_s
+    _check_range(d, "duration", next(f for f in fields(Config) if f.name == "duration").metadata["rng"])
+    return dataclasses.replace(cfg, duration=d)
+
+
+def fixed_duration(cfg: Config) -> float:
+    """``cfg.duration`` in s, for a process started by hand: ``auto`` is a
+    ConfigError saying to give ``--duration`` (only the front end, which
+    builds the trajectory, resolves it)."""
+    if cfg.duration == "auto":
+        raise ConfigError("config key 'duration' is 'auto', which only quadfl fly resolves (from the "
+                          "trajectory's end): give --duration S (quadfl traj check shows the value)")
+    return float(cfg.duration)
 
 
 def to_dict(cfg: Any) -> Any:

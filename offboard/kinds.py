@@ -9,8 +9,9 @@ the same names.
 """
 from __future__ import annotations
 
-from offboard.trajectory import Hover, SideSteps, Step, Weave, YawInPlace
 from offboard.samples import Samples
+from offboard.shapes import Circle, Helix, Lemniscate
+from offboard.trajectory import Hover, SideSteps, Step, Weave, YawInPlace
 from offboard.waypoints import Waypoints
 
 KINDS = {
@@ -19,6 +20,9 @@ KINDS = {
     "side_steps": SideSteps,
     "weave": Weave,
     "yaw_in_place": YawInPlace,
+    "circle": Circle,
+    "lemniscate": Lemniscate,
+    "helix": Helix,
     "waypoints": Waypoints,
     "samples": Samples,
 }
