@@ -392,19 +392,9 @@ def test_the_checks_have_teeth(monkeypatch):
         _, g1, _ = tr._heading(th, tr._local(th))
         return np.array([tr.sample(t).psi_ddot - g1 * t2])
 
-    from test_trajectory import fd_excess, field
+    from test_trajectory import fd_excess, field, quintic
     assert fd_excess(field(tr.sample, "psi_dot"), mutated, ramp_ts) > 100
     assert fd_excess(field(tr.sample, "psi_dot"), field(tr.sample, "psi_ddot"), ramp_ts) <= 1.0
-
-    def quintic(t, t0, T):
-        if t <= t0:
-            return 0.0, 0.0, 0.0, 0.0, 0.0
-        if t >= t0 + T:
-            return t - t0 - T / 2.0, 1.0, 0.0, 0.0, 0.0
-        x = (t - t0) / T
-        return (T * x ** 4 * (2.5 - 3 * x + x * x), x ** 3 * (10 - 15 * x + 6 * x * x),
-                x * x * (30 - 60 * x + 30 * x * x) / T, x * (60 - 180 * x + 120 * x * x) / T ** 2,
-                (60 - 360 * x + 360 * x * x) / T ** 3)
 
     monkeypatch.setattr(shapes, "_ramp", quintic)
     tr = shape("circle")

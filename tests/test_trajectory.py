@@ -36,6 +36,20 @@ H_FD = 1e-4          # s, central-difference step
 H_BOUND = 1e-2       # s, step of the third difference that bounds the truncation error
 EPS = np.finfo(float).eps
 
+
+def quintic(t, t0, T):
+    """A planted slip for the smooth-entry tests: a quintic smoothstep ramp,
+    whose rate's derivatives do not vanish at the ends (snap jumps there)."""
+    if t <= t0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0
+    if t >= t0 + T:
+        return t - t0 - T / 2.0, 1.0, 0.0, 0.0, 0.0
+    x = (t - t0) / T
+    return (T * x ** 4 * (2.5 - 3 * x + x * x), x ** 3 * (10 - 15 * x + 6 * x * x),
+            x * x * (30 - 60 * x + 30 * x * x) / T, x * (60 - 180 * x + 120 * x * x) / T ** 2,
+            (60 - 360 * x + 360 * x * x) / T ** 3)
+
+
 POS = ("p_w", "v_w", "a_w", "j_w", "s_w")     # each the derivative of the one before
 YAW = ("psi", "psi_dot", "psi_ddot")
 
@@ -359,16 +373,6 @@ def test_the_continuity_check_has_teeth(monkeypatch):
     at the entry's start, 10.6 at its end): the continuity check of the weave
     entry catches it."""
     import offboard.trajectory as trajectory
-
-    def quintic(t, t0, T):
-        if t <= t0:
-            return 0.0, 0.0, 0.0, 0.0, 0.0
-        if t >= t0 + T:
-            return t - t0 - T / 2.0, 1.0, 0.0, 0.0, 0.0
-        x = (t - t0) / T
-        return (T * x ** 4 * (2.5 - 3 * x + x * x), x ** 3 * (10 - 15 * x + 6 * x * x),
-                x * x * (30 - 60 * x + 30 * x * x) / T, x * (60 - 180 * x + 120 * x * x) / T ** 2,
-                (60 - 360 * x + 360 * x * x) / T ** 3)
 
     monkeypatch.setattr(trajectory, "_ramp", quintic)
     traj, _ = traj_of("r3_weave")
