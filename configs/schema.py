@@ -567,14 +567,30 @@ def _trajectory_defaults(base: dict, layers: list) -> None:
         t = layer.get("trajectory") if isinstance(layer, Mapping) else None
         if not isinstance(t, Mapping):
             continue
-        for k in t:
+        for k in list(t):
             if k in ("kind", "start") or k in own:
                 continue
             if any(k in (kinds.get(o) or {}) for o in TRAJECTORY_KINDS):
+                if k in OLD_FLAT_TRAJECTORY and _same(t[k], OLD_FLAT_TRAJECTORY[k]):
+                    del t[k]            # a run folder's config.yaml from before the kinds had keys of their own
+                    continue
                 keys = ", ".join(["kind", "start", *own]) or "kind, start"
                 raise ConfigError(f"config key 'trajectory.{k}' is not a key of trajectory kind '{kind}' "
                                   f"(its keys: {keys})")
     tr.update(copy.deepcopy(own))
+
+
+# Before each kind had keys of its own, a resolved config.yaml held every one of
+# these with its default: such a key of another kind, at exactly this value,
+# is dropped on load, so that recorded run folders still load and replay.
+OLD_FLAT_TRAJECTORY = {"target": [0.0, 0.0, 0.0, 0.0], "at": 1.0, "count": 1, "period": 4.0, "ramp": 2.0,
+                       "yaw_rate_deg_s": 120.0, "turns": 4.0}
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return not isinstance(a, bool) and isinstance(a, (int, float)) and a == b
 
 
 def _number(v: Any, key: str, integer: bool = False) -> float | int:
@@ -787,7 +803,7 @@ def load_config(scenario: str | Path | None = None, overrides: Mapping | None = 
         layers.append(_read_yaml(path, "scenario"))
         folders.append(Path(os.path.abspath(path)).parent)
     if overrides:
-        layers.append(overrides)
+        layers.append(copy.deepcopy(dict(overrides)))
         folders.append(Path.cwd())
     _trajectory_defaults(base, layers)
     kind = _chosen_kind(base["trajectory"]["kind"], layers)

@@ -167,7 +167,7 @@ def test_each_trajectory_kind_validates_its_own_keys():
     and loads back to the same."""
     with pytest.raises(ConfigError, match="'trajectory.ramp' is not a key of trajectory kind 'step' "
                                           r"\(its keys: kind, start, target, at\)"):
-        load_config("r1_step", {"trajectory": {"ramp": 2.0}})
+        load_config("r1_step", {"trajectory": {"ramp": 3.0}})
     with pytest.raises(ConfigError, match="'trajectory.target' is not a key of trajectory kind 'hover'"):
         load_config("hover", {"trajectory": {"target": [1, 0, 0, 0]}})
     with pytest.raises(ConfigError, match="trajectory.count"):
@@ -192,3 +192,17 @@ def test_trajectory_kinds_have_defaults_and_a_class():
     from offboard.kinds import KINDS
     kinds = yaml.safe_load(DEFAULTS.read_text())["trajectory_kinds"]
     assert set(kinds) == set(TRAJECTORY_KINDS) == set(KINDS)
+
+
+def test_a_config_yaml_from_before_the_kinds_had_their_own_keys_still_loads(tmp_path):
+    """Recorded run folders hold every old trajectory key at its default: those
+    are dropped on load; a key of another kind at any other value is still an error."""
+    old = yaml.safe_load(dump_yaml(load_config("r3_weave")))
+    old["trajectory"].update({"target": [0.0, 0.0, 0.0, 0.0], "count": 1, "period": 4.0,
+                              "yaw_rate_deg_s": 120.0, "turns": 4.0})
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(old))
+    assert load_config(tmp_path / "config.yaml") == load_config("r3_weave")
+    old["trajectory"]["turns"] = 3.0
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(old))
+    with pytest.raises(ConfigError, match="'trajectory.turns' is not a key of trajectory kind 'weave'"):
+        load_config(tmp_path / "config.yaml")

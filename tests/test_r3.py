@@ -51,8 +51,9 @@ def test_the_wind_is_felt(weave):
     m = weave_metrics(out / "seed1" / "fl" / "trial1")
     assert m["mean_error_m"] > 0.1
     # a flight's own summary carries the same weave figures
-    f = json.loads((out / "seed1" / "fl" / "trial1" / "summary.json").read_text())["figures"]["weave"]
-    assert f["mean_error_m"] == m["mean_error_m"] and f["per_circuit_m"] == m["per_circuit_m"]
+    f = json.loads((out / "seed1" / "fl" / "trial1" / "summary.json").read_text())["figures"]
+    assert f["moving_mean_error_m"] == m["mean_error_m"]
+    assert f["moving_mean_error_per_whole_segment_m"] == m["per_circuit_m"]
 
 
 def test_unknown_r3_options_are_one_line(tmp_path):

@@ -14,7 +14,7 @@ import numpy as np
 
 from configs.schema import load_config, merge_overrides
 from tools.flight import fly
-from tools.report import disturbance_series, load_truth, weave_error, yaw_window
+from tools.report import disturbance_series, load_truth, moving_error, segment_errors, yaw_window
 
 WEAVE_STRATEGIES = ("fl", "fl+l1", "pd+issgpr", "fl+issgpr")
 YAW_STRATEGIES = ("fl", "fl+l1", "fl+issgpr-nodyn", "fl+issgpr")
@@ -32,10 +32,12 @@ def _say(msg: str) -> None:
 
 def weave_metrics(run: Path) -> dict:
     """Position error of a weave run against the reference on the truth's
-    times, per circuit of the weave (``tools.report.weave_error``)."""
+    times: the mean from the entry on and per whole circuit (the weave's
+    segments after its hover: ``tools.report.segment_errors``, ``moving_error``)."""
     cfg = load_config(run / "config.yaml")
     tr = load_truth(run / "vehicle.tlog")
-    err, on, per = weave_error(tr, cfg.trajectory)
+    err, _, segs = segment_errors(tr, cfg.trajectory)
+    on, per = moving_error(err, segs)
     return {"mean_error_m": float(err[on].mean()), "per_circuit_m": per,
             "t": tr.t[on].tolist()[::10], "error_m": err[on].tolist()[::10]}
 

@@ -251,15 +251,15 @@ def print_summary(out: Path, s: dict) -> None:
         h = f["hover"]
         print(f"  hover: max error {h['max_position_error_m'] * 1000:.2f} mm, "
               f"rms {h['rms_position_error_m'] * 1000:.2f} mm")
-    if "weave" in f and f["weave"]["mean_error_m"] is not None:
-        wv = f["weave"]
-        per = ", ".join(f"{c * 1000:.1f}" for c in wv["per_circuit_m"])
-        print(f"  weave: mean error {wv['mean_error_m'] * 1000:.1f} mm from the entry on; per circuit: {per} mm")
+    if f.get("moving_mean_error_m") is not None:
+        per = ", ".join(f"{c * 1000:.1f}" for c in f["moving_mean_error_per_whole_segment_m"])
+        print(f"  after the opening hover: mean error {f['moving_mean_error_m'] * 1000:.1f} mm; "
+              f"per whole segment (the weave's circuits, the legs): {per} mm")
     if "yaw_in_place" in f and f["yaw_in_place"]["mean_speed_m_s"] is not None:
         y = f["yaw_in_place"]
         print(f"  yaw in place: mean speed {y['mean_speed_m_s'] * 1000:.1f} mm/s and mean distance from "
               f"the point {_ms(y['mean_position_error_m'])} while turning")
-    own = ("step", "side_steps", "hover", "weave", "yaw_in_place")        # kinds with their own line
+    own = ("step", "side_steps", "hover", "yaw_in_place")                 # kinds with their own line
     if not any(k in f for k in own) and "rms_position_error_m" in f:
         print(f"  tracking: rms error {f['rms_position_error_m'] * 1000:.1f} mm, "
               f"max {f['max_position_error_m'] * 1000:.1f} mm, max yaw error {f['max_yaw_error_rad']:.4f} rad; "

@@ -215,48 +215,64 @@ def side_step_metrics(tr: Truth, traj, settle_frac: float = 0.02) -> dict:
             "unsettled_steps": sum(1 for s in steps if s["settling_s"] is None)}
 
 
-def tracking_metrics(tr: Truth, traj_cfg) -> dict:
-    """Error of the flown position and yaw against the scenario's reference,
-    evaluated at the truth's times (the trajectory object the ground ran):
-    max and RMS overall, per named segment of the trajectory, and at the end."""
+def segment_errors(tr: Truth, traj_cfg) -> tuple[np.ndarray, np.ndarray, list]:
+    """The flown position and yaw error against the scenario's reference at
+    the truth's times (the trajectory object the ground ran), and each named
+    segment of it: ``(err_m, yaw_err_rad, [(segment, mask, whole)])``. A
+    segment holds the samples ``t_start < t <= t_end`` (the first one its start
+    too); ``whole``: the flight reached its end."""
     from offboard.kinds import make_trajectory
     traj = make_trajectory(traj_cfg)
     refs = [traj.sample(t) for t in tr.t]
     ref = np.array([r.p_w for r in refs])
     err = np.linalg.norm(tr.p_w - ref, axis=1)
     yaw_err = np.abs((tr.yaw - np.array([r.psi for r in refs]) + np.pi) % (2 * np.pi) - np.pi)
+    t_given = float(tr.t[-1]) + 1e-9
     segs = []
-    for sg in traj.segments(float(tr.t[-1]) + 1e-9):
-        on = (tr.t >= sg.t_start) & (tr.t < sg.t_end)
+    for k, sg in enumerate(traj.segments(t_given)):
+        lo = (tr.t >= sg.t_start) if k == 0 else (tr.t > sg.t_start)
+        segs.append((sg, lo & (tr.t <= sg.t_end), sg.t_end < t_given))
+    return err, yaw_err, segs
+
+
+def moving_error(err: np.ndarray, segs: list) -> tuple[np.ndarray, list]:
+    """After the opening segment (the hover before the motion): the mask of
+    its samples, and the mean error of each whole segment (R3's weave metric:
+    the mean error from the entry on, and per circuit, a last partial circuit
+    left out)."""
+    on = np.zeros(len(err), bool)
+    per = []
+    for sg, m, whole in segs[1:]:
+        on |= m
+        if whole and m.any():
+            per.append(float(err[m].mean()))
+    return on, per
+
+
+def tracking_metrics(tr: Truth, traj_cfg) -> dict:
+    """Error of the flown position and yaw against the scenario's reference:
+    max and RMS overall, per named segment (and its mean), at the end, and
+    after the opening hover (:func:`moving_error`)."""
+    err, yaw_err, segs = segment_errors(tr, traj_cfg)
+    rows = []
+    for sg, on, whole in segs:
         if on.any():
-            segs.append({"name": sg.name, "t_start_s": sg.t_start, "t_end_s": min(sg.t_end, float(tr.t[-1])),
+            rows.append({"name": sg.name, "t_start_s": sg.t_start, "t_end_s": min(sg.t_end, float(tr.t[-1])),
+                         "whole": bool(whole),
                          "max_position_error_m": float(err[on].max()),
                          "rms_position_error_m": float(np.sqrt(np.mean(err[on] ** 2))),
+                         "mean_position_error_m": float(err[on].mean()),
                          "max_yaw_error_rad": float(yaw_err[on].max())})
+    on, per = moving_error(err, segs)
     return {"rms_position_error_m": float(np.sqrt(np.mean(err ** 2))),
             "max_position_error_m": float(np.max(err)),
             "rms_yaw_error_rad": float(np.sqrt(np.mean(yaw_err ** 2))),
             "max_yaw_error_rad": float(yaw_err.max()),
             "final_position_error_m": float(err[-1]),
             "final_speed_m_s": float(np.linalg.norm(tr.v_w[-1])),
-            "segments": segs}
-
-
-def weave_error(tr: Truth, traj_cfg) -> tuple[np.ndarray, np.ndarray, list]:
-    """R3's weave metric: the position error against the weave at the truth's
-    times, a mask of the times after the entry starts (``tau > 0``), and the mean
-    error of each whole circuit (5.24 s of the time-warped ``tau``; a last,
-    partial circuit is left out)."""
-    from offboard.trajectory import Weave
-    w = Weave(traj_cfg.start, traj_cfg.at, traj_cfg.ramp)
-    ref = np.array([w.sample(t).p_w for t in tr.t])
-    err = np.linalg.norm(tr.p_w - ref, axis=1)
-    tau = np.array([w.tau(t) for t in tr.t])
-    on = tau > 0
-    circ = np.floor(tau / Weave.CIRCUIT_S).astype(int)
-    n_circ = int(np.floor(tau.max() / Weave.CIRCUIT_S)) if on.any() else 0
-    per = [float(err[on & (circ == k)].mean()) for k in range(n_circ)]
-    return err, on, per
+            "moving_mean_error_m": float(err[on].mean()) if on.any() else None,
+            "moving_mean_error_per_whole_segment_m": per,
+            "segments": rows}
 
 
 # ---------------------------------------------------------------- the vehicle's own record ---
@@ -528,9 +544,6 @@ def summarize(run_dir: Path, cfg, vstats: dict | None = None, gstats: dict | Non
         err = np.linalg.norm(tr.p_w - p0, axis=1)
         out["hover"] = {"max_position_error_m": float(err.max()),
                         "rms_position_error_m": float(np.sqrt(np.mean(err ** 2)))}
-    elif traj.kind == "weave":
-        err, on, per = weave_error(tr, traj)
-        out["weave"] = {"mean_error_m": float(err[on].mean()) if on.any() else None, "per_circuit_m": per}
     elif traj.kind == "yaw_in_place":
         on = yaw_window(tr, traj)
         speed = np.linalg.norm(tr.v_w, axis=1)
