@@ -10,7 +10,7 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 
 from configs.schema import fixed_duration, load_config  # noqa: E402
-from tools.cli import add_version, parse_set, run_main, write_stats  # noqa: E402
+from tools.cli import add_version, parse_set, run_main, run_node  # noqa: E402
 from tools.procnet import udp_peer_alive  # noqa: E402
 
 
@@ -51,11 +51,7 @@ def main(argv=None) -> int:
     fixed_duration(cfg)                 # duration: auto is quadfl fly's to resolve: here, --duration
     from offboard.node import GroundNode, parse_udpout
     node = GroundNode(cfg, parse_udpout(args.vehicle), args.out, timesync=args.timesync, peer_alive=udp_peer_alive)
-    try:
-        return node.run()
-    finally:
-        if args.stats:
-            write_stats(args.stats, node.stats(), "offboard")
+    return run_node(node, args.stats, "offboard")
 
 
 def _user_errors() -> tuple[type, ...]:

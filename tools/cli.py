@@ -161,6 +161,16 @@ def bind_udp(host: str, port: int, rcvbuf: int, prog: str):
     return s
 
 
+def run_node(node, stats_path: str | None, prog: str) -> int:
+    """Run a process's node to its end and return its exit code; its stats
+    (``--stats``) are written however it ended."""
+    try:
+        return node.run()
+    finally:
+        if stats_path:
+            write_stats(stats_path, node.stats(), prog)
+
+
 def write_stats(path: str, stats: dict, prog: str) -> None:
     """A process's run statistics as JSON, with its peak memory."""
     import json

@@ -11,7 +11,7 @@ import sys  # noqa: E402
 
 from configs.schema import ConfigError, fixed_duration, load_config, merge_overrides  # noqa: E402
 from tools.cli import (add_link_options, add_version, bind_udp, link_overrides, parse_set,  # noqa: E402
-                       run_main, write_stats)
+                       run_main, run_node)
 from tools.procnet import udp_peer_alive  # noqa: E402
 
 
@@ -77,11 +77,7 @@ def main(argv=None) -> int:
     node = VehicleNode(cfg, sock, args.out, clock=args.clock, speed=args.speed, gcs=gcs,
                        progress=args.progress, peer_alive=udp_peer_alive, supervised=args.supervised)
     print(f"vehicle-sil: listening on udp {host}:{port}", flush=True)
-    try:
-        return node.run()
-    finally:
-        if args.stats:
-            write_stats(args.stats, node.stats(), "vehicle-sil")
+    return run_node(node, args.stats, "vehicle-sil")
 
 
 def _user_errors() -> tuple[type, ...]:
