@@ -30,6 +30,7 @@ be seen (another host) does the wall-clock ``watchdog_s`` decide.
 from __future__ import annotations
 
 import gc
+import math
 import select
 import socket
 import sys
@@ -95,6 +96,7 @@ class VehicleNode:
         # peer_alive(addr) -> True | False | None (cannot tell): the front end's liveness check
         # (tools.procnet.udp_peer_alive), so lockstep tells a dead ground from a slow one
         self.peer_alive = peer_alive
+        self._alive, self._alive_at = None, -math.inf   # its last answer, and when (wall clock)
         self.supervised = supervised
         self.mod = md.dialect()
         self.mav = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
@@ -425,10 +427,18 @@ class VehicleNode:
         self.held = []
         self.up_line = DelayLine()
 
-    def _ground_alive(self) -> bool | None:
+    def _ground_alive(self, fresh: bool = False) -> bool | None:
         """Whether the ground's process is alive (its socket open), None if
-        this cannot be seen (another host, or no liveness check given)."""
-        return None if self.peer_alive is None or self.peer is None else self.peer_alive(self.peer)
+        this cannot be seen (another host, or no liveness check given). A look
+        costs ~90 us (it reads /proc): unless ``fresh``, the last answer serves
+        for LIVENESS_PERIOD_S, so a flood of foreign datagrams, each asking
+        whether a takeover is due, cannot make the vehicle spend its time there."""
+        if self.peer_alive is None or self.peer is None:
+            return None
+        now = time.monotonic()
+        if fresh or now - self._alive_at >= LIVENESS_PERIOD_S:
+            self._alive, self._alive_at = self.peer_alive(self.peer), now
+        return self._alive
 
     def _wait_answers(self, t_us: int) -> None:
         """Lockstep: block until every answer due by ``t_us`` has arrived.
@@ -451,7 +461,7 @@ class VehicleNode:
                 now = time.monotonic()
                 if now >= next_check:
                     waited = now - t0
-                    alive = self._ground_alive()
+                    alive = self._ground_alive(fresh=True)
                     why = None
                     if alive is False:
                         why = "ground process gone (watchdog)"
