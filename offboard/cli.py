@@ -1,6 +1,12 @@
 """``offboard``: the ground process's command line."""
 from __future__ import annotations
 
+if __name__ == "__main__":  # python -m offboard.cli: Ctrl-C is one line from here on.
+    import _signal          # An import of ours asks the path finders (milliseconds);
+    import os               # the builtin _signal and the loaded os do not.
+    if _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
+        _signal.signal(_signal.SIGINT, lambda s, f: (os.write(2, b"offboard: interrupted\n"), os._exit(130)))
+
 from tools.cli import quiet_interrupts  # cheap: first, so that a Ctrl-C during the imports below is one line
 
 if __name__ == "__main__":              # python -m offboard.cli (as quadfl fly starts it)

@@ -166,24 +166,41 @@ def interrupt(argv, delay, wait_for: str | None = None):
 
 
 def in_interpreter_start(err: str) -> bool:
-    """The interpreter's own start-up was interrupted (its encodings or site
-    import, the first ~30 ms): it prints its own traceback before any code of a
-    program runs, none of whose frames is ours. No program can catch that."""
-    frames = re.findall(r'File "([^"]+)"', err)
-    return ("Fatal Python error: init" in err or "<frozen site>" in frames) and \
-        not any(f.startswith(str(REPO)) for f in frames)
+    """The interpreter's own start-up was interrupted, before the first line of
+    ours ran: its encodings or site import (the first ~30 ms, ``Fatal Python
+    error: init...``), or runpy's or the console-script wrapper's import of our
+    package. Python prints its own traceback then, none of whose frames is ours
+    but for the lines before the handler (:func:`in_prologue`); no program can
+    catch that. A traceback with any other frame of ours is not this."""
+    if "Traceback" not in err and "Fatal Python error" not in err:
+        return False
+    ours = tuple(str(REPO / pkg) + os.sep for pkg in ("tools", "offboard", "vehicle_sil", "configs",
+                                                       "mavlink_dialect"))
+    return all(in_prologue(f, int(n)) for f, n in re.findall(r'File "([^"]+)", line (\d+)', err)
+               if f.startswith(ours))
+
+
+def in_prologue(path: str, lineno: int) -> bool:
+    """Line ``lineno`` of ``path`` comes before its Ctrl-C handler is in place
+    (the ``_signal.signal(...)`` call at the top of a front end). A signal that
+    came during the import of the module is raised at its first line: Python
+    runs handlers between bytecodes, and the module's first is its first."""
+    lines = Path(path).read_text().splitlines()
+    where = [i + 1 for i, line in enumerate(lines) if "_signal.signal(_signal.SIGINT" in line]
+    return bool(where) and lineno <= where[0]
 
 
 def check_interrupted(prog, code, err, what, delay=None):
     lines = err.splitlines()
+    if in_interpreter_start(err):
+        # the interpreter's own start-up (site, runpy), before any of our code: it usually
+        # ends within 50 ms, but on a loaded machine it was seen still running at 50 ms.
+        # (Python ends an uncaught KeyboardInterrupt by SIGINT: exit -2.)
+        return
     if code == -signal.SIGINT:
         # killed by the signal before the interpreter took it over (the first
         # milliseconds): nothing printed, as for any program
         assert lines == [], f"{what}: {err}"
-        return
-    if in_interpreter_start(err):
-        # the interpreter's own start-up (site), before any of our code: it usually ends
-        # within 50 ms, but on a loaded machine it was seen still running at 50 ms
         return
     assert "Traceback" not in err, f"{what}:\n{err}"
     assert code == 130, f"{what}: exit {code}\n{err}"
@@ -203,8 +220,9 @@ def test_ctrl_c_at_any_moment_is_one_line(prog, style, tmp_path):
     if style == "python -m":
         argv = [PY, "-m", PROGS[prog], *args]
     else:                   # what pip's console-script wrapper runs (pyproject.toml [project.scripts])
-        argv = [PY, "-c", f"import sys; from tools.launch import {LAUNCHER[prog]} as f; "
-                          f"sys.argv[0] = {prog!r}; sys.exit(f())", *args]
+        # (the wrapper's sys.argv[0] is the script's path, ending in the command's name, from the start)
+        argv = [PY, "-c", f"import sys; sys.argv[0] = {prog!r}; from tools.launch import {LAUNCHER[prog]} as f; "
+                          f"sys.exit(f())", *args]
     for delay in DELAYS:
         code, err = interrupt(argv, delay)
         check_interrupted(prog, code, err, f"{style} {prog}, SIGINT after {delay} s", delay)
@@ -246,3 +264,26 @@ def test_a_process_started_with_sigint_ignored_keeps_it_ignored(tmp_path):
     finally:
         p.kill()
         p.wait()
+
+
+@pytest.mark.parametrize("made_of_it", ["raise ImportError('initialization failed')", "return 0"])
+def test_an_interrupt_a_library_turned_into_something_else_still_ends_as_interrupted(made_of_it):
+    """scipy's highspy, interrupted in its C init mid-import, raised
+    ``ImportError: initialization failed`` (an 'internal error', exit 70), and
+    where an ``except ImportError`` fallback swallowed it the flight flew on to
+    its end (exit 0); both were seen under load. Either way: 130, one line."""
+    code = ("import os, signal, sys\n"
+            "from tools.cli import run_main\n"
+            "def main():\n"
+            "    try:\n"
+            "        os.kill(os.getpid(), signal.SIGINT)\n"
+            "        for _ in range(10**7): pass\n"
+            "    except KeyboardInterrupt:\n"
+            f"        {made_of_it}\n"
+            "    print('went on')\n"
+            "    return 0\n"
+            "run_main('prog', main)\n")
+    p = run("-c", code)
+    assert p.returncode == 130, (p.returncode, p.stderr)
+    assert p.stderr.splitlines() == ["prog: interrupted"], p.stderr
+    assert p.stdout == ""

@@ -20,6 +20,7 @@ EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
 _interrupt_said = False
+_interrupt_raised = False               # a Ctrl-C raised KeyboardInterrupt while main() ran
 _sigint_ignored: bool | None = None     # SIGINT was ignored when we started (nohup, a script's `cmd &`)
 
 
@@ -48,6 +49,23 @@ def _say_interrupted(prog: str) -> None:
         os.write(2, f"{prog}: interrupted\n".encode())
 
 
+def _raise_interrupt(signum, frame):
+    """Python's own KeyboardInterrupt, remembered: a library may turn it into
+    another error or swallow it. A C extension's init interrupted mid-import
+    surfaces as ``ImportError: initialization failed`` (scipy's highspy, seen),
+    and an ``except ImportError`` fallback around it loses the interrupt:
+    the flight then flew to its end. :func:`run_main` ends as interrupted
+    whatever came of it, and :func:`interrupt_raised` lets a long task check."""
+    global _interrupt_raised
+    _interrupt_raised = True
+    raise KeyboardInterrupt
+
+
+def interrupt_raised() -> bool:
+    """A Ctrl-C came while main() ran, whatever the code it hit made of it."""
+    return _interrupt_raised
+
+
 def quiet_interrupts(prog: str) -> None:
     """From now on a Ctrl-C (SIGINT) ends the process at once with the one line
     ``PROG: interrupted`` and exit code 130: for the moments when nothing of
@@ -68,39 +86,32 @@ def run_main(prog: str, main: Callable[[], int],
     function returning them (so that the modules defining them are imported
     here, where a Ctrl-C during the import is one line too). While ``main``
     runs, Ctrl-C raises KeyboardInterrupt as usual, so the code it interrupts
-    closes its logs; before and after, it ends the process at once."""
+    closes its logs; before and after, it ends the process at once. Once a
+    Ctrl-C has come, the process ends as interrupted (130, one line) whatever
+    the code it hit made of it (:func:`_raise_interrupt`)."""
     quiet_interrupts(prog)
     known: tuple[type, ...] = ()
     try:
         try:
             from configs.schema import ConfigError
             known = (ConfigError, *(user_errors() if callable(user_errors) else user_errors))
-            _take_sigint(signal.default_int_handler)
+            _take_sigint(_raise_interrupt)
             code = main()
         finally:
             quiet_interrupts(prog)
+        if _interrupt_raised and code != EXIT_INTERRUPTED:
+            raise KeyboardInterrupt             # swallowed on the way: see _raise_interrupt
     except KeyboardInterrupt:
         _say_interrupted(prog)
         code = EXIT_INTERRUPTED
-    except known as e:
-        print(f"{prog}: {e}", file=sys.stderr)
-        code = EXIT_USAGE
-    except OSError as e:
-        if e.errno == errno.EADDRINUSE:
-            print(f"{prog}: address in use: {e.filename or ''}{e.strerror}", file=sys.stderr)
-        else:
-            where = f" {e.filename}" if e.filename else ""
-            print(f"{prog}: {e.strerror or e}{where}", file=sys.stderr)
-        code = EXIT_USAGE
     except SystemExit:
         raise
     except BaseException as e:  # noqa: BLE001 - the last line of defence before a user's terminal
-        if os.environ.get("QUADFL_DEBUG"):
-            import traceback
-            traceback.print_exc()
-        print(f"{prog}: internal error: {type(e).__name__}: {e} (set QUADFL_DEBUG=1 for the traceback)",
-              file=sys.stderr)
-        code = 70
+        if _interrupt_raised:                   # the interrupt, turned into another error
+            _say_interrupted(prog)
+            code = EXIT_INTERRUPTED
+        else:
+            code = _error_code(prog, e, known)
     if code == EXIT_INTERRUPTED:
         # interrupted: the line is said and every log closed (the nodes close theirs).
         # Leave now: a normal interpreter exit after a KeyboardInterrupt could report
@@ -113,6 +124,26 @@ def run_main(prog: str, main: Callable[[], int],
                 pass
         os._exit(code)
     sys.exit(code)
+
+
+def _error_code(prog: str, e: BaseException, known: tuple[type, ...]) -> int:
+    """The one line for an error that ended ``main``, and the exit code."""
+    if isinstance(e, known):
+        print(f"{prog}: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    if isinstance(e, OSError):
+        if e.errno == errno.EADDRINUSE:
+            print(f"{prog}: address in use: {e.filename or ''}{e.strerror}", file=sys.stderr)
+        else:
+            where = f" {e.filename}" if e.filename else ""
+            print(f"{prog}: {e.strerror or e}{where}", file=sys.stderr)
+        return EXIT_USAGE
+    if os.environ.get("QUADFL_DEBUG"):
+        import traceback
+        traceback.print_exception(e)
+    print(f"{prog}: internal error: {type(e).__name__}: {e} (set QUADFL_DEBUG=1 for the traceback)",
+          file=sys.stderr)
+    return 70
 
 
 def version_text(prog: str) -> str:

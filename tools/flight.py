@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from configs.schema import ConfigError, config_hash, dump_yaml, load_config, resolve_duration
+from tools.cli import interrupt_raised
 from tools.provenance import commit, versions
 from tools.report import load_vehicle_log, plot_flight, strategy_text, summarize
 
@@ -71,6 +72,8 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     cfg = with_duration(load_config(scenario, overrides))
     if not allow_infeasible:
         preflight(cfg, scenario)
+    if interrupt_raised():
+        raise KeyboardInterrupt     # a Ctrl-C that a library's import swallowed: fly nothing
     prepare_out(out, overwrite)
     cfg_path = out / "config.yaml"
     cfg_path.write_text(dump_yaml(cfg))
@@ -86,12 +89,46 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     if gcs is not None:
         vcmd += ["--gcs", gcs]
     vcmd.append("--supervised")                 # we watch the ground's process: see below
-    # a Ctrl-C reaches the whole process group: the children's own 'interrupted' lines
-    # would repeat the one line this front end says, so they stay in their logs only
-    show = (lambda line: False) if quiet else (lambda line: not line.rstrip().endswith(INTERRUPTED))
+    # The children run in their own process group: a terminal's Ctrl-C reaches this front
+    # end only, which passes it on (_stop_children) once it has stopped showing what they
+    # print. Had they got it too, one still starting up could print Python's traceback
+    # before this process had taken its own interrupt (seen on CI). Their own 'interrupted'
+    # lines would repeat the one line this front end says, so they are never shown.
+    stopping = threading.Event()
+    show = (lambda line: False) if quiet else \
+        (lambda line: not stopping.is_set() and not line.rstrip().endswith(INTERRUPTED))
     backstop = cfg.vehicle_process.peer_alive_backstop_s
+    children: list[subprocess.Popen] = []
+    try:
+        return _fly_children(cfg, cfg_path, out, clock, vcmd, env, show, backstop, children, plot)
+    except BaseException:
+        stopping.set()
+        _stop_children(children, backstop)
+        raise
+
+
+def _stop_children(children: list[subprocess.Popen], backstop_s: float) -> None:
+    """A Ctrl-C or an error of this front end: SIGINT to the flight's processes
+    still running (each closes its logs), then wait for them; ``backstop_s``
+    of wall time later, kill what is left (a guard against a hang)."""
+    for p in children:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in children:
+        try:
+            p.wait(timeout=backstop_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], env: dict, show, backstop: float,
+                  children: list[subprocess.Popen], plot: bool) -> dict:
+    py = sys.executable
     wall0 = time.perf_counter()
-    veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                           process_group=0)
+    children.append(veh)
     v_err: list[str] = []
     te = threading.Thread(target=_forward, args=(veh.stderr, show, sys.stderr, v_err), daemon=True)
     te.start()
@@ -117,17 +154,13 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     gcmd = [py, "-m", "offboard.cli", "run", "--config", str(cfg_path), "--vehicle",
             f"udpout:127.0.0.1:{port}", "--out", str(out / "offboard.tlog"),
             "--stats", str(out / "offboard_stats.json")] + (["--timesync"] if clock == "realtime" else [])
-    gnd = subprocess.Popen(gcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    gnd = subprocess.Popen(gcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                           process_group=0)
+    children.append(gnd)
     g_err: list[str] = []
     tg = threading.Thread(target=_forward, args=(gnd.stderr, show, sys.stderr, g_err), daemon=True)
     tg.start()
-    try:
-        rv, rg = _supervise(veh, gnd, backstop)
-    except KeyboardInterrupt:
-        # the children got the same SIGINT and close their logs themselves
-        veh.wait()
-        gnd.wait()
-        raise
+    rv, rg = _supervise(veh, gnd, backstop)     # a Ctrl-C here: fly() stops both
     for t in (te, tv, tg):
         t.join(timeout=5)
     wall = time.perf_counter() - wall0

@@ -5,7 +5,16 @@ a second: a Ctrl-C during them ends the process with one line, not a
 traceback. ``python -m`` of a front end does the same at the top of its module."""
 from __future__ import annotations
 
-from tools.cli import quiet_interrupts
+import _signal  # builtin: no path finder to ask (an import of ours costs milliseconds)
+import os
+import sys
+
+if _signal.getsignal(_signal.SIGINT) is _signal.default_int_handler:
+    # one line until the front end's own handler (tools.cli) takes over, below
+    _prog = os.path.basename(sys.argv[0]) or "quadfl"
+    _signal.signal(_signal.SIGINT, lambda s, f: (os.write(2, f"{_prog}: interrupted\n".encode()), os._exit(130)))
+
+from tools.cli import quiet_interrupts  # noqa: E402
 
 
 def quadfl() -> None:
