@@ -111,6 +111,8 @@ link:
     blackouts: []             # [[start_s, duration_s], ...]: outages, everything sent inside is lost
     trace: null               # CSV of recorded per-packet delays and losses (vehicle_sil/link.py); replaces jitter and loss
   signing_key_file: null      # MAVLink 2 signing key (64 hex digits, or a passphrase); set: the vehicle accepts only signed control
+  serial_bits_per_byte: 10    # bits a byte on a serial line (--link / --vehicle serial:PATH:BAUD): 8N1 is start + 8 data + stop = 10; the line carries baud / this bytes per second, paced by the transport (a pseudo-terminal ignores baud)
+  serial_queue_bytes: 8192    # bytes a serial line's write queue holds; a frame that does not fit is dropped and counted (tx_dropped), as a radio's full buffer drops
 
 # The shared part: both processes hash this section at start-up and refuse a peer
 # whose hash differs (a different gain or tau_u breaks the linearization).

@@ -250,6 +250,8 @@ class Link:
     uplink: LinkDir = _f()
     downlink: LinkDir = _f()
     signing_key_file: str | None = _f(nullable=True, path=True)
+    serial_bits_per_byte: int = _f(rng=(7, 13))
+    serial_queue_bytes: int = _f(rng=(64, 1 << 24))
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 
 from configs.schema import fixed_duration, load_config  # noqa: E402
-from tools.cli import add_version, parse_set, run_main, run_node  # noqa: E402
+from tools.cli import add_version, open_link, parse_set, run_main, run_node  # noqa: E402
 from tools.procnet import udp_peer_alive  # noqa: E402
 
 
@@ -28,7 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="fly a scenario's reference against one vehicle")
     r.add_argument("--config", required=True, help="scenario YAML, by path or shipped name")
-    r.add_argument("--vehicle", required=True, help="the vehicle's endpoint, udpout:HOST:PORT")
+    r.add_argument("--vehicle", required=True, metavar="ENDPOINT",
+                   help="the vehicle's endpoint: udpout:HOST:PORT, or serial:PATH:BAUD (a telemetry radio, "
+                        "e.g. serial:/dev/ttyUSB0:57600)")
     r.add_argument("--out", required=True, help="telemetry log to write (.tlog)")
     r.add_argument("--duration", type=float, help="s, overrides the scenario's duration (as vehicle-sil run "
                    "takes it; the vehicle owns the clock and ends the flight)")
@@ -55,9 +57,18 @@ def main(argv=None) -> int:
         over["seed"] = args.seed
     cfg = load_config(args.config, over)
     fixed_duration(cfg)                 # duration: auto is quadfl fly's to resolve: here, --duration
-    from offboard.node import GroundNode, parse_udpout
-    node = GroundNode(cfg, parse_udpout(args.vehicle), args.out, timesync=args.timesync, peer_alive=udp_peer_alive)
-    return run_node(node, args.stats, "offboard")
+    from offboard.node import GroundNode
+    link = open_link(args.vehicle, "--vehicle", cfg, listen=False)
+    try:
+        addr = None
+        if link.kind == "udp":
+            host, _, port = args.vehicle.partition(":")[2].rpartition(":")
+            addr = (host, int(port))
+        node = GroundNode(cfg, link, addr, args.out, timesync=args.timesync,
+                          peer_alive=udp_peer_alive if link.kind == "udp" else None)   # serial: the timeouts
+        return run_node(node, args.stats, "offboard")
+    finally:
+        link.close()
 
 
 def _user_errors() -> tuple[type, ...]:

@@ -13,7 +13,6 @@ host, real hardware) do ``hello_timeout_s`` and ``vehicle_gone_s`` decide.
 from __future__ import annotations
 
 import gc
-import select
 import socket
 import sys
 import time
@@ -21,12 +20,13 @@ import time
 import mavlink_dialect as md
 from mavlink_dialect import frames
 from configs.schema import Config, shared_hash
+from mavlink_dialect.linebudget import Stream, frame_bytes, refusal
 from mavlink_dialect.tlog import TlogWriter
+from mavlink_dialect.transport import Peer, Transport
 from mavlink_dialect.wire import Receiver, enable_signing, load_key, strip_signature, validate
 from offboard.controller import GroundController
 from offboard.pose_source import OdometryPoseSource
 
-RCVBUF_BYTES = 4 << 20
 LIVENESS_PERIOD_S = 0.25     # s of wall time between checks that a silent vehicle's process is alive
 
 
@@ -34,23 +34,28 @@ class GroundError(RuntimeError):
     """A problem that ends the ground process with one clear line."""
 
 
-def parse_udpout(spec: str) -> tuple[str, int]:
-    """``udpout:HOST:PORT`` (mavutil's spelling) -> (host, port)."""
-    parts = spec.split(":")
-    if len(parts) != 3 or parts[0] != "udpout":
-        raise GroundError(f"--vehicle expects udpout:HOST:PORT, got '{spec}'")
-    try:
-        port = int(parts[2])
-    except ValueError:
-        raise GroundError(f"--vehicle: port '{parts[2]}' is not a number") from None
-    if not 0 < port < 65536:
-        raise GroundError(f"--vehicle: port {port} is out of range 1-65535")
-    return parts[1], port
+UPLINK_REMEDIES = ("lower control.pose_rate_hz or ground.disturbance_rate_hz, move the poses off the radio "
+                   "(the mocap pose path: --set sensors.pose_path=mocap), or use a faster baud")
+
+
+def uplink_streams(mod, cfg: Config, signed: bool) -> list:
+    """What this ground sends its vehicle, per second (linebudget): one command
+    per pose (FL_SNAP_FF, or FL_ATTITUDE_TARGET for a cascade), FL_DISTURBANCE
+    every ``dist_every`` poses, a 1 Hz HEARTBEAT; each signed with a key."""
+    r = cfg.control.pose_rate_hz
+    every = max(1, round(r / cfg.ground.disturbance_rate_hz))
+    cmd = mod.MAVLink_fl_snap_ff_message if cfg.controller == "fl" else mod.MAVLink_fl_attitude_target_message
+    size = lambda cls: frame_bytes(cls.unpacker.size, signed)   # noqa: E731 - the full payload: an upper bound
+    return [Stream(cmd.msgname, size(cmd), r),
+            Stream("FL_DISTURBANCE", size(mod.MAVLink_fl_disturbance_message), r / every),
+            Stream("HEARTBEAT", size(mod.MAVLink_heartbeat_message), 1.0)]
 
 
 class GroundNode:
-    def __init__(self, cfg: Config, vehicle: tuple[str, int], tlog_path: str,
+    def __init__(self, cfg: Config, link: Transport, vehicle: tuple[str, int] | None, tlog_path: str,
                  timesync: bool = False, peer_alive=None):
+        """``link``: the transport to the vehicle (mavlink_dialect/transport.py);
+        ``vehicle``: its UDP address (host, port), None on a serial line."""
         self.cfg = cfg
         self.peer_alive = peer_alive        # addr -> True | False | None (cannot tell)
         # TIMESYNC (realtime): the vehicle clock's offset from ours, so that this log can be
@@ -63,6 +68,7 @@ class GroundNode:
         self.ts_pending: list = []
         self.ts_last_stamp = 0
         self.vehicle = vehicle
+        self.link = link
         self.mod = md.dialect()
         self.mav = md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID)
         self.parser = md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID)
@@ -70,19 +76,26 @@ class GroundNode:
         # the link's sequence numbers stay unbroken
         self.mav_log = md.new_mavlink(md.GROUND_SYSID, md.TRUTH_COMPID)
         self.tlog = TlogWriter(tlog_path)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
-        self.sock.bind(("0.0.0.0" if vehicle[0] not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))
-        self.sock.setblocking(False)
-        try:
-            self.vehicle_addr = (socket.gethostbyname(vehicle[0]), vehicle[1])
-        except OSError:
-            raise GroundError(f"--vehicle: cannot resolve host '{vehicle[0]}'") from None
+        self.vehicle_addr = None
+        if vehicle is not None:
+            try:
+                self.vehicle_addr = (socket.gethostbyname(vehicle[0]), vehicle[1])
+            except OSError:
+                raise GroundError(f"--vehicle: cannot resolve host '{vehicle[0]}'") from None
+        # where the vehicle is, for messages: its UDP address, or the serial line
+        self.where = f"udp {vehicle[0]}:{vehicle[1]}" if vehicle is not None else link.describe()
+        self.peer: Peer | None = None        # the vehicle, once it has said hello
         self.rx = Receiver(self.parser, md.VEHICLE_SYSID)
         key = load_key(cfg.link.signing_key_file) if cfg.link.signing_key_file else None
         if key is not None:
             # 10 us units since 2015-01-01, from the wall clock (not part of any maths)
             enable_signing(self.mav, key, int((time.time() - 1420070400) * 1e5))
+        baud = getattr(link, "baud", None)
+        if baud:
+            why = refusal("ground's uplink", uplink_streams(self.mod, cfg, key is not None), baud,
+                          cfg.link.serial_bits_per_byte, UPLINK_REMEDIES)
+            if why is not None:
+                raise GroundError(why)
         self.ctl = GroundController(cfg)
         self.poses = OdometryPoseSource()
         self.shared = shared_hash(cfg)
@@ -157,9 +170,9 @@ class GroundNode:
         # the log keeps no signatures (the MAVLink guide asks for that)
         self._log(t_us, strip_signature(buf, msg.crc_extra) if buf[2] & 1 else buf)
         try:
-            self.sock.sendto(buf, self.vehicle)
+            self.link.send(buf, self.vehicle_addr)
         except OSError as e:
-            raise GroundError(f"cannot send to the vehicle at udp {self.vehicle[0]}:{self.vehicle[1]}: {e.strerror}") from None
+            raise GroundError(f"cannot send to the vehicle at {self.where}: {e.strerror}") from None
 
     def _heartbeat(self):
         m = self.mod
@@ -171,15 +184,7 @@ class GroundNode:
 
     def _recv(self) -> list:
         out = []
-        while True:
-            try:
-                data, addr = self.sock.recvfrom(65536)
-            except (BlockingIOError, InterruptedError):
-                return out
-            except ConnectionRefusedError:
-                continue                 # ICMP port unreachable from an earlier send: no vehicle yet
-            except OSError:
-                return out
+        for data, addr in self.link.receive():
             if addr != self.vehicle_addr:
                 self.rx.rejects.foreign += 1      # only the vehicle we talk to
                 continue
@@ -189,6 +194,7 @@ class GroundNode:
                     setattr(self.rx.rejects, bad, getattr(self.rx.rejects, bad) + 1)
                 else:
                     out.append(msg)
+        return out
 
     # ----------------------------------------------------------- handshake --
     def _vehicle_alive(self) -> bool | None:
@@ -201,7 +207,7 @@ class GroundNode:
         the hello timeout)."""
         timeout = self.cfg.ground.hello_timeout_s
         backstop = self.cfg.ground.peer_alive_backstop_s
-        self._say(f"waiting for the vehicle at udp {self.vehicle[0]}:{self.vehicle[1]} (hello every 0.5 s)")
+        self._say(f"waiting for the vehicle at {self.where} (hello every 0.5 s)")
         t0 = time.monotonic()
         next_send = 0.0
         next_check = t0 + timeout
@@ -210,25 +216,26 @@ class GroundNode:
             if now >= next_check:
                 alive = self._vehicle_alive()
                 if not alive:
-                    raise GroundError(f"no vehicle answered at udp {self.vehicle[0]}:{self.vehicle[1]} "
-                                      f"within {timeout:g} s: is vehicle-sil running on that port?")
+                    on = "that port" if self.vehicle is not None else "the other end of that line"
+                    raise GroundError(f"no vehicle answered at {self.where} "
+                                      f"within {timeout:g} s: is vehicle-sil running on {on}?")
                 if now - t0 >= backstop:
-                    raise GroundError(f"the vehicle at udp {self.vehicle[0]}:{self.vehicle[1]} is alive but did "
+                    raise GroundError(f"the vehicle at {self.where} is alive but did "
                                       f"not answer within {backstop:g} s (ground.peer_alive_backstop_s)")
                 next_check = min(now + LIVENESS_PERIOD_S, t0 + backstop)
             if now >= next_send:
                 for msg in (self._heartbeat(), self._hello()):
                     self._send(msg, 0)
                 next_send = now + 0.5
-            r, _, _ = select.select([self.sock], [], [], max(0.0, min(next_send, next_check) - now))
-            if not r:
+            if not self.link.wait(min(next_send, next_check) - now):
                 continue
             for msg in self._recv():
                 self.tlog.write(0, msg.get_msgbuf())
                 if msg.get_type() == "FL_HELLO":
                     self._check_hello(msg)
+                    self.peer = Peer(self.link, self.vehicle_addr, msg.get_srcSystem(), msg.get_srcComponent())
                     c = self.cfg
-                    self._say(f"connected to the vehicle at udp {self.vehicle[0]}:{self.vehicle[1]}: "
+                    self._say(f"connected to the vehicle at {self.where}: "
                               f"{c.trajectory.kind} reference, controller {c.controller}, "
                               f"compensation {c.compensation}")
                     return
@@ -292,8 +299,7 @@ class GroundNode:
         last_rx = time.monotonic()
         while not self.done:
             self._timesync_tick()
-            r, _, _ = select.select([self.sock], [], [], wait)
-            if not r:
+            if not self.link.wait(wait):
                 quiet = time.monotonic() - last_rx
                 alive = self._vehicle_alive()
                 if alive is False:
@@ -390,6 +396,8 @@ class GroundNode:
                             "rejected": dist.model.n_rejected_, "loaded": dist.loaded}
                            if hasattr(dist, "model") else None),
                "rejected": self.rx.rejects.as_dict(),
+               "transport": {**self.link.stats(), "describe": self.link.describe(),
+                             "peer": None if self.peer is None else self.peer.describe()},
                "log_clock": "vehicle (TIMESYNC)" if self.ts_offset_ns is not None else "pose time",
                "timesync": ({"offset_ns": self.ts_offset_ns, "best_rtt_us": (None if self.ts_best_rtt_ns is None else self.ts_best_rtt_ns / 1e3),
                              "samples": self.ts_samples} if self.timesync else None)}

@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 
 import mavlink_dialect as md
+from mavlink_dialect.transport import NullTransport
 from configs.recording import GROUND_LOG, RecordingError, load_recording
 
 _FLIGHT = ("FL_SNAP_FF", "FL_DISTURBANCE", "FL_ATTITUDE_TARGET", "HEARTBEAT")
@@ -49,8 +50,7 @@ def replay_ground(tlog: Path, config: Path | None = None) -> dict:
                 and m.get_type() in _FLIGHT]
     if not any(m.get_type() == "ODOMETRY" for _, m in downlink):
         raise ReplayError(f"{tlog}: holds no ODOMETRY from the vehicle: not a ground log of this project")
-    node = GroundNode(cfg, ("127.0.0.1", 9), "/dev/null")
-    node.sock.close()
+    node = GroundNode(cfg, NullTransport(), None, "/dev/null")
     node.replayed = []
     for _, msg in downlink:
         if msg.get_type() == "FL_HELLO":

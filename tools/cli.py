@@ -171,25 +171,36 @@ def add_version(ap) -> None:
     ap.add_argument("--version", action=_Version, help="print the version and the commit, and exit")
 
 
-def bind_udp(host: str, port: int, rcvbuf: int, prog: str):
-    """A non-blocking UDP socket bound to ``host:port`` (0: a free port)."""
-    import socket
-
+def open_link(spec: str, option: str, cfg, listen: bool):
+    """The transport for an endpoint written on a command line
+    (``udpin:HOST:PORT``, ``udpout:HOST:PORT``, ``serial:PATH:BAUD``;
+    mavlink_dialect/transport.py). ``listen``: the vehicle, which waits for
+    the ground's hello (udpin or serial); otherwise the ground, which speaks
+    first (udpout or serial). Every problem is one line (ConfigError, or an
+    OSError with its reason)."""
     from configs.schema import ConfigError
+    from mavlink_dialect.transport import EndpointError, TransportError, open_transport, parse_endpoint
 
-    if not 0 <= port < 65536:
-        raise ConfigError(f"--port {port} is out of range 0-65535")
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
     try:
-        s.bind((host, port))
-    except OSError as e:
-        s.close()
-        if e.errno == errno.EADDRINUSE:
-            raise OSError(errno.EADDRINUSE, f"UDP port {host}:{port} is in use (pick another --port, or 0 for a free one)") from None
-        raise OSError(e.errno, f"cannot bind UDP {host}:{port}: {e.strerror}") from None
-    s.setblocking(False)
-    return s
+        ep = parse_endpoint(spec, option, allow_port_zero=listen)
+    except EndpointError as e:
+        raise ConfigError(str(e)) from None
+    if listen and ep.kind == "udpout":
+        raise ConfigError(f"{option} {spec}: the vehicle listens for its ground: use udpin:HOST:PORT "
+                          f"(or serial:PATH:BAUD)")
+    if not listen and ep.kind == "udpin":
+        raise ConfigError(f"{option} {spec}: the ground speaks first: give the vehicle's address as "
+                          f"udpout:HOST:PORT (or serial:PATH:BAUD)")
+    messages = None
+    if ep.kind == "serial":
+        import mavlink_dialect as md
+        from mavlink_dialect.transport import message_table
+        messages = message_table(md.dialect())
+    try:
+        return open_transport(ep, messages, bits_per_byte=cfg.link.serial_bits_per_byte,
+                              queue_limit_bytes=int(cfg.link.serial_queue_bytes))
+    except TransportError as e:
+        raise OSError(e.errno, e.strerror) from None
 
 
 def run_node(node, stats_path: str | None, prog: str) -> int:

@@ -16,7 +16,7 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 
 from configs.schema import ConfigError, fixed_duration, load_config, merge_overrides  # noqa: E402
-from tools.cli import (add_link_options, add_version, bind_udp, link_overrides, parse_set,  # noqa: E402
+from tools.cli import (add_link_options, add_version, link_overrides, open_link, parse_set,  # noqa: E402
                        run_main, run_node)
 from tools.procnet import udp_peer_alive  # noqa: E402
 
@@ -38,8 +38,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="fly a scenario, serving one ground process over UDP")
     r.add_argument("--config", required=True, help="scenario YAML, by path or shipped name")
-    r.add_argument("--port", type=int, required=True, help="UDP port to listen on (0: a free one, printed)")
-    r.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    r.add_argument("--link", metavar="ENDPOINT",
+                   help="the link to the ground: udpin:HOST:PORT (listen; port 0: a free one, printed) or "
+                        "serial:PATH:BAUD (a telemetry radio, e.g. serial:/dev/ttyUSB0:57600)")
+    r.add_argument("--port", type=int, help="shorthand for --link udpin:HOST:PORT (HOST: --host)")
+    r.add_argument("--host", default="127.0.0.1", help="with --port: the address to bind (default 127.0.0.1)")
     r.add_argument("--out", required=True, help="telemetry log to write (.tlog)")
     r.add_argument("--duration", type=float, help="s, overrides the scenario's duration")
     r.add_argument("--seed", type=int, help="overrides the scenario's seed")
@@ -77,13 +80,25 @@ def main(argv=None) -> int:
     if args.speed is not None and not args.speed > 0:
         raise ConfigError(f"--speed must be > 0, got {args.speed}")
     gcs = _gcs(args.gcs)
-    from vehicle_sil.node import RCVBUF_BYTES, VehicleNode
-    sock = bind_udp(args.host, args.port, RCVBUF_BYTES, "vehicle-sil")
-    host, port = sock.getsockname()
-    node = VehicleNode(cfg, sock, args.out, clock=args.clock, speed=args.speed, gcs=gcs,
-                       progress=args.progress, peer_alive=udp_peer_alive, supervised=args.supervised)
-    print(f"vehicle-sil: listening on udp {host}:{port}", flush=True)
-    return run_node(node, args.stats, "vehicle-sil")
+    if (args.link is None) == (args.port is None):
+        raise ConfigError("vehicle-sil run: give the link to the ground as --link ENDPOINT "
+                          "(udpin:HOST:PORT or serial:PATH:BAUD) or --port P, one of the two")
+    spec = args.link if args.link is not None else f"udpin:{args.host}:{args.port}"
+    from vehicle_sil.node import VehicleNode
+    link = open_link(spec, "--link" if args.link is not None else "--port", cfg, listen=True)
+    try:
+        node = VehicleNode(cfg, link, args.out, clock=args.clock, speed=args.speed, gcs=gcs,
+                           progress=args.progress,
+                           peer_alive=udp_peer_alive if link.kind == "udp" else None,   # serial: the watchdog
+                           supervised=args.supervised)
+    except BaseException:
+        link.close()
+        raise
+    print(f"vehicle-sil: listening on {link.describe()}", flush=True)
+    try:
+        return run_node(node, args.stats, "vehicle-sil")
+    finally:
+        link.close()
 
 
 def _user_errors() -> tuple[type, ...]:

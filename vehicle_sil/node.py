@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import gc
 import math
-import select
 import socket
 import sys
 import time
@@ -42,7 +41,9 @@ import numpy as np
 import mavlink_dialect as md
 from mavlink_dialect import frames
 from configs.schema import Config, fixed_duration, shared_hash
+from mavlink_dialect.linebudget import Stream, frame_bytes, refusal
 from mavlink_dialect.tlog import TlogWriter
+from mavlink_dialect.transport import Peer, Transport
 from mavlink_dialect.wire import Receiver, load_key, strip_signature, validate
 from vehicle_sil.attitude import ATTITUDE_LAWS
 from vehicle_sil.dynamics import make_plant, quat_from_yaw
@@ -54,7 +55,6 @@ from vehicle_sil.onboard import ACCEPTED, FAILSAFE, MODE_NAMES, STALE, TOO_OLD, 
 from vehicle_sil.sensors import DifferencedVelocity, NoiseBlock, perturb_quaternion, perturb_rotation
 from vehicle_sil.wind import make_disturbance
 
-RCVBUF_BYTES = 4 << 20
 LIVENESS_PERIOD_S = 0.25     # s of wall time between checks that a silent ground's process is alive
 
 
@@ -85,11 +85,12 @@ class Counters:
 
 
 class VehicleNode:
-    def __init__(self, cfg: Config, sock: socket.socket, tlog_path: str, clock: str = "lockstep",
+    def __init__(self, cfg: Config, link: Transport, tlog_path: str, clock: str = "lockstep",
                  speed: float | None = None, gcs: tuple[str, int] | None = None,
                  progress: bool = False, peer_alive=None, supervised: bool = False):
         self.cfg = cfg
-        self.sock = sock
+        # the link to the ground (mavlink_dialect/transport.py: UDP, a serial line, or nothing in a replay)
+        self.link = link
         self.clock = clock
         self.speed = speed
         self.progress = progress
@@ -117,13 +118,20 @@ class VehicleNode:
             self.gcs_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self.gcs_sock.bind(("127.0.0.1" if gcs[0].startswith("127.") else "0.0.0.0", 0))
             self.gcs_sock.setblocking(False)
-        self.peer = None
+        self.peer: Peer | None = None      # the ground we shook hands with
+        self.peer_addr = None               # its address (UDP), None on a serial line
         self.c = Counters()
 
         c = cfg.control
         self.tick_us = int(round(1e6 / c.law_rate_hz))
         self.dt = self.tick_us * 1e-6
         self.pose_div = int(round(c.law_rate_hz / c.pose_rate_hz))
+        baud = getattr(link, "baud", None)
+        if baud:
+            why = refusal("vehicle's downlink", downlink_streams(self.mod, cfg), baud, cfg.link.serial_bits_per_byte,
+                          DOWNLINK_REMEDIES)
+            if why is not None:
+                raise VehicleError(why)
         self.n_ticks = int(round(fixed_duration(cfg) * 1e6 / self.tick_us))   # auto: a one-line error
         self.P = law_params(c, self.dt)
         self.plant = make_plant(cfg)
@@ -222,20 +230,13 @@ class VehicleNode:
 
     # ------------------------------------------------------------ receive --
     def _drain(self, t_now_us: int) -> None:
-        """Read every datagram waiting on the link socket (non-blocking)."""
-        sock = self.sock
-        while True:
-            try:
-                data, addr = sock.recvfrom(65536)
-            except (BlockingIOError, InterruptedError):
-                return
-            except OSError:
-                return
+        """Read everything waiting on the link (non-blocking): datagrams, or frames cut from a stream."""
+        for data, addr in self.link.receive():
             self._on_datagram(data, addr, t_now_us)
 
     def _on_datagram(self, data: bytes, addr, t_now_us: int) -> None:
         self.c.rx_packets += 1
-        if self.peer is not None and addr != self.peer:
+        if self.peer is not None and addr != self.peer_addr:
             if self.hello_ok and self._ground_silent():
                 self._maybe_reconnect(data, addr)
                 return
@@ -264,19 +265,24 @@ class VehicleNode:
         silent, by a hello with the same dialect and shared configuration (and,
         with signing on, signed with the key). Anything else is refused as usual."""
         for msg in self.rx.decode_datagram(data):
-            if (msg.get_type() == "FL_HELLO" and msg.dialect_hash == md.DIALECT_HASH
-                    and msg.config_hash == self.shared):
-                self.peer = addr
-                self.last_ground_wall = time.monotonic()
-                self.ground_lost = True        # lockstep no longer waits: the new ground's timing is its own
-                self.awaiting.clear()
-                self.release.clear()
-                self.held = []
-                self.c.reconnects += 1
-                self._send_hello()
-                self._statustext("ground re-connected (a new ground process)")
-                return
-            self.rx.rejects.foreign += 1
+            if not self._take_over(msg, addr):
+                self.rx.rejects.foreign += 1
+
+    def _take_over(self, msg, addr) -> bool:
+        """A hello that may take over from a silent ground: whether it did."""
+        if (msg.get_type() == "FL_HELLO" and msg.dialect_hash == md.DIALECT_HASH
+                and msg.config_hash == self.shared):
+            self._set_peer(addr, msg)
+            self.last_ground_wall = time.monotonic()
+            self.ground_lost = True        # lockstep no longer waits: the new ground's timing is its own
+            self.awaiting.clear()
+            self.release.clear()
+            self.held = []
+            self.c.reconnects += 1
+            self._send_hello()
+            self._statustext("ground re-connected (a new ground process)")
+            return True
+        return False
 
     def _on_message(self, msg, addr, t_now_us: int) -> None:
         c = self.c
@@ -289,9 +295,15 @@ class VehicleNode:
         c.by_type[typ] = c.by_type.get(typ, 0) + 1
         if typ == "FL_HELLO":
             if self.hello_ok:
+                if not self.link.has_addresses and self._ground_silent():
+                    # a serial line has no addresses: a restarted ground is one that says
+                    # hello on the line after the old one fell silent
+                    if not self._take_over(msg, addr):
+                        rj.foreign += 1
+                    return
                 c.hello_repeats += 1       # the flight is on: a later hello changes nothing
                 return
-            self.peer = addr
+            self._set_peer(addr, msg)
             self._on_hello(msg)
             return
         if self.peer is None:              # nothing but a hello (and heartbeats) before the handshake
@@ -350,6 +362,10 @@ class VehicleNode:
                 # a copy the link corrupted reaches the law's receiver as bytes that fail their CRC
                 self.up_line.push(max(t_arr, floor), (b, m if b == buf else None))
 
+    def _set_peer(self, addr, hello) -> None:
+        self.peer = Peer(self.link, addr, hello.get_srcSystem(), hello.get_srcComponent())
+        self.peer_addr = addr
+
     def _on_hello(self, msg) -> None:
         if msg.dialect_hash != md.DIALECT_HASH or msg.config_hash != self.shared:
             self._send_hello()
@@ -368,7 +384,7 @@ class VehicleNode:
                     m.MAVLink_fl_hello_message(md.DIALECT_HASH, self.shared, 1, m.FL_ROLE_VEHICLE)):
             buf = md.pack(msg, self.mav)
             self._log(self.t_us, buf)
-            self.sock.sendto(buf, self.peer)
+            self.link.send(buf, self.peer_addr)
 
     # ------------------------------------------------------------ deliver --
     def _deliver(self, t_us: int) -> None:
@@ -417,10 +433,8 @@ class VehicleNode:
             left = deadline - time.monotonic()
             if left <= 0:
                 raise VehicleError(
-                    f"no ground process said hello within {limit:g} s "
-                    f"on udp {self.sock.getsockname()[0]}:{self.sock.getsockname()[1]}")
-            r, _, _ = select.select([self.sock], [], [], min(left, 0.5))
-            if r:
+                    f"no ground process said hello within {limit:g} s on {self.link.describe()}")
+            if self.link.wait(min(left, 0.5)):
                 self._drain(0)
         self._send_hello()
         # what the ground sent before its hello was answered is not part of the flight
@@ -437,7 +451,7 @@ class VehicleNode:
             return None
         now = time.monotonic()
         if fresh or now - self._alive_at >= LIVENESS_PERIOD_S:
-            self._alive, self._alive_at = self.peer_alive(self.peer), now
+            self._alive, self._alive_at = self.peer_alive(self.peer_addr), now
         return self._alive
 
     def _wait_answers(self, t_us: int) -> None:
@@ -475,8 +489,7 @@ class VehicleNode:
                     next_check = now + LIVENESS_PERIOD_S
                     if waited < vp.watchdog_s:
                         next_check = min(next_check, t0 + vp.watchdog_s)
-                r, _, _ = select.select([self.sock], [], [], max(0.0, next_check - now))
-                if r:
+                if self.link.wait(next_check - now):
                     self._drain(t_us)
 
     def _lose_ground(self, why: str) -> None:
@@ -533,10 +546,11 @@ class VehicleNode:
             self.awaiting.append([t_us, t_r + self.uplink.min_latency_us, False])
 
     def _send_due(self, t_us: int) -> None:
-        peer = self.peer
+        peer = self.peer_addr
+        send = self.link.send
         for buf in self.down_line.pop_due(t_us):
             try:
-                self.sock.sendto(buf, peer)
+                send(buf, peer)
             except OSError:
                 pass
 
@@ -596,7 +610,7 @@ class VehicleNode:
         control = onboard.control
         wall0 = time.perf_counter()
         self.wall_start = wall0
-        sock = self.sock
+        wait = self.link.wait
         jitter = self.jitter_us
         speed = self.speed
         n_ticks = self.n_ticks
@@ -615,18 +629,15 @@ class VehicleNode:
                     self._drain(t_us)
                 if speed is not None:
                     ahead = t_us * 1e-6 / speed - (time.perf_counter() - wall0)
-                    if ahead > 0:
-                        r, _, _ = select.select([sock], [], [], ahead)
-                        if r:
-                            self._drain(t_us)
+                    if ahead > 0 and wait(ahead):
+                        self._drain(t_us)
             else:
                 sched = wall0 + t_us * 1e-6
                 while True:
                     now = time.perf_counter()
                     if now >= sched:
                         break
-                    r, _, _ = select.select([sock], [], [], sched - now)
-                    if r:
+                    if wait(sched - now):
                         self._drain(int((time.perf_counter() - wall0) * 1e6))
                 late = (now - sched) * 1e6
                 jitter.append(late)
@@ -708,9 +719,10 @@ class VehicleNode:
                 self._log(self.t_us, buf)
                 for _ in range(3):
                     try:
-                        self.sock.sendto(buf, self.peer)
+                        self.link.send(buf, self.peer_addr)
                     except OSError:
                         pass
+                self.link.drain_output(1.0)     # a serial line's queue: let the goodbye leave
         finally:
             self.tlog.close()
 
@@ -724,6 +736,8 @@ class VehicleNode:
             "counters": {**{k: v for k, v in self.c.__dict__.items() if k != "by_type"},
                          **self.onboard.counters(), "by_type": self.c.by_type},
             "rejected": self.rx.rejects.as_dict(),
+            "transport": {**self.link.stats(), "describe": self.link.describe(),
+                          "peer": None if self.peer is None else self.peer.describe()},
             "uplink": {**self.uplink.stats(), "bytes_per_s": self.uplink.bytes_sent / sim if sim > 0 else None},
             "downlink": {**self.downlink.stats(), "bytes_per_s": self.downlink.bytes_sent / sim if sim > 0 else None},
         }
@@ -734,3 +748,19 @@ class VehicleNode:
                                        "max": float(j.max()),
                                        "worst": [[int(k) * self.tick_us / 1e6, float(j[k])] for k in worst]}
         return out
+
+
+DOWNLINK_REMEDIES = ("lower control.pose_rate_hz, move the poses off the radio (the mocap pose path: "
+                     "--set sensors.pose_path=mocap), or use a faster baud")
+
+
+def downlink_streams(mod, cfg: Config) -> list:
+    """What this vehicle sends its ground, per second (linebudget): each pose
+    is an ODOMETRY and an FL_VEHICLE_STATE (``_sample_pose``), plus a 1 Hz
+    HEARTBEAT. Unsigned: only the ground signs. STATUSTEXT (mode changes, a
+    handful a flight) is left out."""
+    r = cfg.control.pose_rate_hz
+    size = lambda cls: frame_bytes(cls.unpacker.size)      # noqa: E731 - the full payload: an upper bound
+    return [Stream("ODOMETRY", size(mod.MAVLink_odometry_message), r),
+            Stream("FL_VEHICLE_STATE", size(mod.MAVLink_fl_vehicle_state_message), r),
+            Stream("HEARTBEAT", size(mod.MAVLink_heartbeat_message), 1.0)]

@@ -16,25 +16,10 @@ from pathlib import Path
 import mavlink_dialect as md
 from configs.recording import VEHICLE_LOG, RecordingError, load_recording
 from mavlink_dialect.tlog import read_tlog
+from mavlink_dialect.transport import NullTransport
 
 
 ReplayError = RecordingError
-
-
-class _NullSocket:
-    """A socket that never receives and sends nowhere."""
-
-    def recvfrom(self, n):
-        raise BlockingIOError
-
-    def sendto(self, buf, addr):
-        return len(buf)
-
-    def getsockname(self):
-        return ("replay", 0)
-
-    def fileno(self):
-        return -1
 
 
 def replay_vehicle(tlog: Path, config: Path | None = None, out: Path | None = None) -> dict:
@@ -49,7 +34,7 @@ def replay_vehicle(tlog: Path, config: Path | None = None, out: Path | None = No
     if out is None:
         tmp = tempfile.TemporaryDirectory()
         out = Path(tmp.name) / "replay.tlog"
-    node = VehicleNode(cfg, _NullSocket(), str(out))
+    node = VehicleNode(cfg, NullTransport(), str(out))
     node.replaying = True
     node.peer = None
     for t, m in uplink:
