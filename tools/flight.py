@@ -1,5 +1,6 @@
-"""One flight: the two processes started on free UDP ports of 127.0.0.1,
-flown to the end, stopped, and the run folder written (``config.yaml``, both
+"""One flight: the two processes started on free UDP ports of 127.0.0.1 (or,
+``transport="serial"``, on the two ends of a relayed pseudo-terminal pair,
+tools/ptyrelay.py, at a baud the serial transport paces), flown to the end, stopped, and the run folder written (``config.yaml``, both
 tlogs, both stats, ``summary.json``, ``flight.png``). ``quadfl fly``, the
 experiments and the benchmarks all fly through :func:`fly`."""
 from __future__ import annotations
@@ -64,7 +65,8 @@ def _forward(stream, prefix_filter, sink, lines: list) -> None:
 
 def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | None = None,
         speed: float | None = None, gcs: str | None = None, quiet: bool = False,
-        plot: bool = True, overwrite: bool = False, allow_infeasible: bool = False) -> dict:
+        plot: bool = True, overwrite: bool = False, allow_infeasible: bool = False,
+        transport: str = "udp", baud: int = 921600) -> dict:
     """Fly one scenario with both processes; return the summary (also written).
     ``out`` must be new or empty (:func:`prepare_out`): a run folder holds one run.
     A trajectory that breaks the flight envelope is refused before either
@@ -79,7 +81,18 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     cfg_path.write_text(dump_yaml(cfg))
     env = dict(os.environ)
     py = sys.executable
-    vcmd = [py, "-m", "vehicle_sil.cli", "run", "--config", str(cfg_path), "--port", "0",
+    relay = None
+    if transport == "serial":
+        from tools.ptyrelay import PtyRelay
+        relay = PtyRelay().start()      # a null-modem cable: the vehicle on one end, the ground on the other
+        vlink = ["--link", f"serial:{relay.paths[0]}:{baud}"]
+        glink = f"serial:{relay.paths[1]}:{baud}"
+    elif transport == "udp":
+        vlink = ["--port", "0"]
+        glink = None                    # the port the vehicle prints
+    else:
+        raise FlyError(f"--transport must be udp or serial, got '{transport}'")
+    vcmd = [py, "-m", "vehicle_sil.cli", "run", "--config", str(cfg_path), *vlink,
             "--out", str(out / "vehicle.tlog"), "--clock", clock,
             "--stats", str(out / "vehicle_stats.json")]
     if not quiet:
@@ -100,11 +113,14 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     backstop = cfg.vehicle_process.peer_alive_backstop_s
     children: list[subprocess.Popen] = []
     try:
-        return _fly_children(cfg, cfg_path, out, clock, vcmd, env, show, backstop, children, plot)
+        return _fly_children(cfg, cfg_path, out, clock, vcmd, env, show, backstop, children, plot, glink)
     except BaseException:
         stopping.set()
         _stop_children(children, backstop)
         raise
+    finally:
+        if relay is not None:
+            relay.close()
 
 
 def _stop_children(children: list[subprocess.Popen], backstop_s: float) -> None:
@@ -123,7 +139,7 @@ def _stop_children(children: list[subprocess.Popen], backstop_s: float) -> None:
 
 
 def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], env: dict, show, backstop: float,
-                  children: list[subprocess.Popen], plot: bool) -> dict:
+                  children: list[subprocess.Popen], plot: bool, glink: str | None = None) -> dict:
     py = sys.executable
     wall0 = time.perf_counter()
     veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
@@ -132,8 +148,9 @@ def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], e
     v_err: list[str] = []
     te = threading.Thread(target=_forward, args=(veh.stderr, show, sys.stderr, v_err), daemon=True)
     te.start()
-    # the vehicle prints the port it bound (it asked the OS for a free one); a slow start
-    # is waited for as long as the process lives (up to the backstop), a dead one is not
+    # the vehicle prints the port it bound (it asked the OS for a free one), or the serial
+    # line it opened; a slow start is waited for as long as the process lives (up to the
+    # backstop), a dead one is not
     port = None
     t_end = time.monotonic() + backstop
     while port is None and veh.poll() is None and time.monotonic() < t_end:
@@ -144,6 +161,8 @@ def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], e
                 break
             if "listening on udp" in line:
                 port = int(line.rsplit(":", 1)[1])
+            elif "listening on serial" in line:
+                port = 0
     if port is None:
         veh.kill()
         veh.wait()
@@ -152,7 +171,7 @@ def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], e
     tv = threading.Thread(target=_forward, args=(veh.stdout, show, sys.stdout, []), daemon=True)
     tv.start()
     gcmd = [py, "-m", "offboard.cli", "run", "--config", str(cfg_path), "--vehicle",
-            f"udpout:127.0.0.1:{port}", "--out", str(out / "offboard.tlog"),
+            glink or f"udpout:127.0.0.1:{port}", "--out", str(out / "offboard.tlog"),
             "--stats", str(out / "offboard_stats.json")] + (["--timesync"] if clock == "realtime" else [])
     gnd = subprocess.Popen(gcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                            process_group=0)

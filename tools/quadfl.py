@@ -120,6 +120,10 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--allow-infeasible", action="store_true",
                    help="fly a trajectory that breaks the flight envelope (quadfl traj check) anyway")
     f.add_argument("--gcs", help="also stream to a ground station: udpout:HOST:PORT")
+    f.add_argument("--transport", choices=("udp", "serial"), default="udp",
+                   help="the link between the two processes: udp (default) or serial (a relayed pseudo-terminal "
+                        "pair, paced to --baud as a UART; the emulated link still applies on top)")
+    f.add_argument("--baud", type=int, help="with --transport serial: the line's baud (default 921600)")
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     f.add_argument("--quiet", action="store_true",
                    help="print only the summary, not the two processes' progress and messages")
@@ -181,9 +185,18 @@ def main(argv=None) -> int:
             over["duration"] = args.duration
         if args.speed is not None and not args.speed > 0:
             raise ConfigError(f"--speed must be > 0, got {args.speed}")
+        if args.baud is not None and args.transport != "serial":
+            raise ConfigError("--baud is for --transport serial")
+        baud = 921600 if args.baud is None else args.baud
+        from mavlink_dialect.transport import EndpointError, parse_endpoint
+        try:
+            parse_endpoint(f"serial:/dev/null:{baud}", "--baud")
+        except EndpointError as e:
+            raise ConfigError(str(e)) from None
         out = args.out or default_out(args.scenario)
         s = fly(args.scenario, out, args.clock, over, speed=args.speed, gcs=args.gcs, quiet=args.quiet,
-                overwrite=args.overwrite, allow_infeasible=args.allow_infeasible)
+                overwrite=args.overwrite, allow_infeasible=args.allow_infeasible,
+                transport=args.transport, baud=baud)
         print_summary(out, s)
         return 0
     if args.cmd == "experiment":
