@@ -35,7 +35,7 @@ def log_kind(records) -> str | None:
         if m.get_srcComponent() == md.TRUTH_COMPID:
             if m.get_srcSystem() == md.VEHICLE_SYSID:
                 return VEHICLE_LOG
-            if m.get_srcSystem() == md.GROUND_SYSID:
+            if m.get_srcSystem() in md.GROUND_SYSIDS:
                 return GROUND_LOG
     return None
 

@@ -43,7 +43,9 @@ __all__ = [
     "DIALECT_HASH",
     "DIALECT_NAME",
     "GROUND_COMPID",
+    "GROUND_IDS",
     "GROUND_SYSID",
+    "GROUND_SYSIDS",
     "MODULE_NAME",
     "TRUTH_COMPID",
     "VEHICLE_COMPID",
@@ -73,8 +75,19 @@ VEHICLE_SYSID = 1
 VEHICLE_COMPID = 1  # MAV_COMP_ID_AUTOPILOT1
 TRUTH_COMPID = 25  # MAV_COMP_ID_USER1: SIM_TRUTH's own component, so the
 # vehicle link's sequence numbers stay unbroken by log-only messages.
-GROUND_SYSID = 255
-GROUND_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER
+# The ground: not a ground station's ids. QGroundControl and Mission Planner send as
+# 255/190 (MAV_COMP_ID_MISSIONPLANNER), MAVProxy as 255/230, MAVSDK as 245/190: system
+# ids 245-255 are the ground-station convention. Ours is a controller, not a GCS, and a
+# real QGroundControl on the same radio (or the vehicle's --gcs stream) must be told
+# apart from it by id alone: system 200 lies outside that range (and is no vehicle's
+# usual 1-n), component MAV_COMP_ID_USER2 (26) is one of common.xml's ids for a
+# component of a privately managed network (USER1, 25, is the log-only TRUTH_COMPID).
+GROUND_SYSID = 200
+GROUND_COMPID = 26   # MAV_COMP_ID_USER2
+LEGACY_GROUND_SYSID = 255  # the ground's ids before issue 12 (255/190): recordings made
+LEGACY_GROUND_COMPID = 190  # then still replay (vehicle_sil/replay.py, offboard/replay.py)
+GROUND_SYSIDS = (GROUND_SYSID, LEGACY_GROUND_SYSID)
+GROUND_IDS = ((GROUND_SYSID, GROUND_COMPID), (LEGACY_GROUND_SYSID, LEGACY_GROUND_COMPID))
 
 # Bump when the way the module is generated or compiled changes (mavgen
 # options, file layout): it enters the cache key, so old caches are ignored.

@@ -46,7 +46,7 @@ def replay_ground(tlog: Path, config: Path | None = None) -> dict:
         raise ReplayError(f"{tlog}: no MAVLink records of our dialect (not a tlog, or another dialect)")
     downlink = [(t, m) for t, m in records if m.get_srcSystem() == md.VEHICLE_SYSID]
     recorded = [(t, m) for t, m in records
-                if m.get_srcSystem() == md.GROUND_SYSID and m.get_srcComponent() == md.GROUND_COMPID
+                if (m.get_srcSystem(), m.get_srcComponent()) in md.GROUND_IDS     # today's, or a recording's from before
                 and m.get_type() in _FLIGHT]
     if not any(m.get_type() == "ODOMETRY" for _, m in downlink):
         raise ReplayError(f"{tlog}: holds no ODOMETRY from the vehicle: not a ground log of this project")

@@ -95,7 +95,7 @@ def test_round_trip_through_bytes(name: str) -> None:
 def test_new_mavlink_is_robust_and_stamped() -> None:
     mav = md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID)
     assert mav.robust_parsing
-    assert (mav.srcSystem, mav.srcComponent) == (255, 190)
+    assert (mav.srcSystem, mav.srcComponent) == (200, 26)
     bad = mav.parse_buffer(b"\x00\x01\x02")
     assert bad is not None and bad[0].get_type() == "BAD_DATA"
 
@@ -104,7 +104,9 @@ def test_component_ids_match_common_xml() -> None:
     mod = md.dialect()
     assert md.VEHICLE_COMPID == mod.MAV_COMP_ID_AUTOPILOT1
     assert md.TRUTH_COMPID == mod.MAV_COMP_ID_USER1
-    assert md.GROUND_COMPID == mod.MAV_COMP_ID_MISSIONPLANNER
+    assert md.GROUND_COMPID == mod.MAV_COMP_ID_USER2
+    # not a ground station's ids (QGroundControl, Mission Planner 255/190, MAVProxy 255/230, MAVSDK 245/190)
+    assert not 245 <= md.GROUND_SYSID <= 255 and md.GROUND_COMPID not in (190, 230)
 
 
 # --- Golden bytes -------------------------------------------------------------
@@ -160,7 +162,7 @@ def _crc_extra(msg: ET.Element) -> int:
 
 def test_golden_bytes_fl_snap_ff() -> None:
     mod = md.dialect()
-    mav = md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID)
+    mav = md.new_mavlink(255, 190)        # the golden bytes' ids (the ground's before issue 12)
     mav.seq = 42
     assert mod.MAVLink_fl_snap_ff_message(**GOLDEN_KWARGS).pack(mav) == GOLDEN_FL_SNAP_FF
 

@@ -272,7 +272,7 @@ def _odometry(mod, t, x=0.0, vx=0.0, q=None, yawspeed=0.0):
 
 
 def real_packets() -> tuple[list[bytes], list[bytes]]:
-    """Well-formed packets as the ground (255/190) and the vehicle (1/1) send them."""
+    """Well-formed packets as the ground (md.GROUND_SYSID/GROUND_COMPID) and the vehicle (1/1) send them."""
     mod = md.dialect()
     g = md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID)
     v = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)

@@ -65,7 +65,7 @@ def test_dump_shows_our_dialect_with_sane_fields(run, capsys):
     p = json.loads(f["p"])
     assert len(p) == 3 and all(abs(x) < 10 for x in p)
     s = fields_of(snap[0])
-    assert snap[0].split()[1] == "255/190"
+    assert snap[0].split()[1] == f"{md.GROUND_SYSID}/{md.GROUND_COMPID}"
     assert len(json.loads(s["s_ff"])) == 3 and all(math.isfinite(x) for x in json.loads(s["s_ff"]))
     assert "psi" in s and "psi_ddot" in s
     assert len(err) == 1 and err[-1].startswith(f"{run / 'vehicle.tlog'}: {n} records decoded")
@@ -105,9 +105,10 @@ def test_dump_json_nan_is_null(tmp_path, capsys):
     assert code == 0
     rec = json.loads(out[0])
     assert rec["fields"]["s_ff"] == [1.5, None, None] and rec["fields"]["psi"] is None
-    assert rec["fields"]["psi_dot"] == 0.25 and rec["src"] == [255, 190]
+    assert rec["fields"]["psi_dot"] == 0.25 and rec["src"] == [md.GROUND_SYSID, md.GROUND_COMPID]
     code, out, _ = dump_lines(capsys, tmp_path / "nan.tlog")
-    assert "s_ff=[1.5,nan,inf]" in out[0] and out[0].startswith("0.000004 255/190 FL_SNAP_FF ")
+    ids = f"{md.GROUND_SYSID}/{md.GROUND_COMPID}"
+    assert "s_ff=[1.5,nan,inf]" in out[0] and out[0].startswith(f"0.000004 {ids} FL_SNAP_FF ")
 
 
 def test_dump_battery_record_from_others(capsys):

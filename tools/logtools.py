@@ -37,7 +37,8 @@ How the link traces are derived (and what they assume)
 Both logs hold the raw MAVLink 2 packets of the link, on the vehicle's clock:
 
 * ``vehicle.tlog``: what the vehicle sent (system 1, component 1), stamped at
-  send time; and the ground's packets (system 255, component 190) stamped when
+  send time; and the ground's packets (system 200, component 26; 255/190 in
+  recordings from before issue 12, which are read the same) stamped when
   the emulated uplink delivered them to the law.  ``SIM_TRUTH`` (component 25)
   is not a link packet and is left out.
 * ``offboard.tlog``: each packet the ground received from the vehicle, and
@@ -125,7 +126,7 @@ TRACE_README = "README.txt"
 
 NO_RECORDS = "no MAVLink records (not a tlog, or another dialect)"
 
-_VEHICLE_SYSID, _GROUND_SYSID, _TRUTH_COMPID = md.VEHICLE_SYSID, md.GROUND_SYSID, md.TRUTH_COMPID
+_VEHICLE_SYSID, _GROUND_SYSIDS, _TRUTH_COMPID = md.VEHICLE_SYSID, md.GROUND_SYSIDS, md.TRUTH_COMPID
 
 
 class LogToolError(ValueError):
@@ -767,17 +768,17 @@ def _extract(run_dir: Path) -> _Extracted:
     down.sender, down.receiver = f"vehicle.tlog ({_VEHICLE_SYSID}/1, as sent)", "offboard.tlog (as received)"
 
     # uplink: ground -> vehicle
-    up_sent = [p for p in gnd if p.stream[0] == _GROUND_SYSID]
-    up_recv = [p for p in veh if p.stream[0] == _GROUND_SYSID]
+    up_sent = [p for p in gnd if p.stream[0] in _GROUND_SYSIDS]
+    up_recv = [p for p in veh if p.stream[0] in _GROUND_SYSIDS]
     for p in up_recv:
         p.upper = p.t_us + 3                # the delivery stamp (tlog stamps drop the low 2 bits)
     pose_t = lambda p: p.time_usec if p.time_usec is not None else p.t_us  # noqa: E731
     up = _build(up_sent, up_recv, "uplink", (lambda p: p.t_us) if measured else (lambda p: pose_t(p) + down_lat),
                 lambda r, s: r.t_us, up_lat, t_end)
-    up.sender, up.receiver = f"offboard.tlog ({_GROUND_SYSID}/190, as sent)", "vehicle.tlog (as delivered)"
+    up.sender, up.receiver = f"offboard.tlog (the ground's packets, as sent)", "vehicle.tlog (as delivered)"
     down.left_out = (sum(1 for p in veh_hs if p.stream[0] == _VEHICLE_SYSID)
                      + sum(1 for p in veh if poweroff(p)))
-    up.left_out = sum(1 for p in gnd_hs if p.stream[0] == _GROUND_SYSID)
+    up.left_out = sum(1 for p in gnd_hs if p.stream[0] in _GROUND_SYSIDS)
 
     # the round trip pose -> its answer delivered to the law, all on the vehicle clock
     rt = []

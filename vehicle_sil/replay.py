@@ -28,7 +28,7 @@ def replay_vehicle(tlog: Path, config: Path | None = None, out: Path | None = No
     truth = [m.get_msgbuf() for _, m in records if m.get_type() == "SIM_TRUTH"]
     if not truth:
         raise ReplayError(f"{tlog}: no SIM_TRUTH records (not a vehicle log of this project, or another dialect)")
-    uplink = [(t, m) for t, m in records if m.get_srcSystem() == md.GROUND_SYSID and t > 0]
+    uplink = [(t, m) for t, m in records if m.get_srcSystem() in md.GROUND_SYSIDS and t > 0]
     flown_s = max(t for t, m in records if m.get_type() == "SIM_TRUTH") / 1e6
     tmp = None
     if out is None:
