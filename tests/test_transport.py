@@ -103,7 +103,7 @@ def test_mavlink1_and_signed_frames_are_framed():
     for b in v1 + signed[0] + v1 + signed[1]:
         got += fr.feed(bytes([b]))
     assert got == [v1, signed[0], v1, signed[1]]
-    assert len(signed[0]) == frame_bytes(24, signed=True) or len(signed[0]) <= frame_bytes(32, signed=True)
+    assert len(signed[0]) == frame_bytes(32, signed=True)          # FL_SNAP_FF: 32 B of payload, + 13 B signature
     # the framer passes MAVLink 1 on; the link's Receiver refuses it, counted
     rx = Receiver(md.new_mavlink(1, 1), md.GROUND_SYSID)
     assert rx.decode_datagram(v1) == [] and rx.rejects.mavlink1 == 1
