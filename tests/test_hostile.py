@@ -766,7 +766,7 @@ def test_receiver_signing_unit():
     p1 = _snap(mod, good, t=1000, s_ff=(0.0, 0.0, 0.0))
     assert len(rx.decode_datagram(p1)) == 1 and rx.accepted == 1
     # unsigned
-    assert rx.decode_datagram(_snap(mod, md.new_mavlink(255, 190))) == [] and rx.rejects.unsigned == 1
+    assert rx.decode_datagram(_snap(mod, md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID))) == [] and rx.rejects.unsigned == 1
     # the wrong key
     assert rx.decode_datagram(_snap(mod, _signed(WRONG, TS0 + 10))) == [] and rx.rejects.bad_signature == 1
     # a replay of the accepted packet
