@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 
 import mavlink_dialect as md
+from mavlink_dialect.transport import NullTransport
 from configs.recording import GROUND_LOG, RecordingError, load_recording
 
 _FLIGHT = ("FL_SNAP_FF", "FL_DISTURBANCE", "FL_ATTITUDE_TARGET", "HEARTBEAT")
@@ -45,12 +46,11 @@ def replay_ground(tlog: Path, config: Path | None = None) -> dict:
         raise ReplayError(f"{tlog}: no MAVLink records of our dialect (not a tlog, or another dialect)")
     downlink = [(t, m) for t, m in records if m.get_srcSystem() == md.VEHICLE_SYSID]
     recorded = [(t, m) for t, m in records
-                if m.get_srcSystem() == md.GROUND_SYSID and m.get_srcComponent() == md.GROUND_COMPID
+                if (m.get_srcSystem(), m.get_srcComponent()) in md.GROUND_IDS     # today's, or a recording's from before
                 and m.get_type() in _FLIGHT]
     if not any(m.get_type() == "ODOMETRY" for _, m in downlink):
         raise ReplayError(f"{tlog}: holds no ODOMETRY from the vehicle: not a ground log of this project")
-    node = GroundNode(cfg, ("127.0.0.1", 9), "/dev/null")
-    node.sock.close()
+    node = GroundNode(cfg, NullTransport(), None, "/dev/null")
     node.replayed = []
     for _, msg in downlink:
         if msg.get_type() == "FL_HELLO":

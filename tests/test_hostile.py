@@ -272,7 +272,7 @@ def _odometry(mod, t, x=0.0, vx=0.0, q=None, yawspeed=0.0):
 
 
 def real_packets() -> tuple[list[bytes], list[bytes]]:
-    """Well-formed packets as the ground (255/190) and the vehicle (1/1) send them."""
+    """Well-formed packets as the ground (md.GROUND_SYSID/GROUND_COMPID) and the vehicle (1/1) send them."""
     mod = md.dialect()
     g = md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID)
     v = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
@@ -766,7 +766,7 @@ def test_receiver_signing_unit():
     p1 = _snap(mod, good, t=1000, s_ff=(0.0, 0.0, 0.0))
     assert len(rx.decode_datagram(p1)) == 1 and rx.accepted == 1
     # unsigned
-    assert rx.decode_datagram(_snap(mod, md.new_mavlink(255, 190))) == [] and rx.rejects.unsigned == 1
+    assert rx.decode_datagram(_snap(mod, md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID))) == [] and rx.rejects.unsigned == 1
     # the wrong key
     assert rx.decode_datagram(_snap(mod, _signed(WRONG, TS0 + 10))) == [] and rx.rejects.bad_signature == 1
     # a replay of the accepted packet
