@@ -205,6 +205,10 @@ sensors:                      # white, seeded; small and realistic for a motion-
   velocity_noise: 0.005       # m/s, 1-sigma per axis on the pose's velocity when velocity_source is noisy_truth
   velocity_source: noisy_truth  # noisy_truth: true velocity + velocity_noise | differentiated: positions differenced and low-passed, as a mocap ground station does
   velocity_cutoff_hz: 20.0    # Hz, first-order low-pass on the differenced velocity (differentiated only)
+  pose_path: downlink         # downlink: the pose (ODOMETRY) rides the radio downlink with the vehicle's state | mocap: the motion-capture system sends it straight to the ground (vehicle-sil run --mocap, offboard run --pose-source), the paper's lab; the radio downlink carries only FL_VEHICLE_STATE and telemetry
+  mocap_rate_hz: 100.0        # Hz, pose rate of the motion-capture stream (mocap only; must divide control.law_rate_hz); the paper's 100 Hz position feedback
+  mocap_latency_s: 0.006      # s, exposure to arrival at the ground (mocap only): OptiTrack's stated camera latency for a PrimeX 41 at 20-180 Hz, 5.56 ms (docs.optitrack.com, NatNet SDK "Latency Measurements"), plus ~0.4 ms solve and wired streaming
+  mocap_sends_rates: true     # mocap only: true: the stream carries body rates (as the downlink's ODOMETRY does) | false: NaN, as most bridges (NatNet, VRPN) send none, and the ground differences attitudes; velocity follows velocity_source (differentiated: NaN, the ground differences positions)
 
 vehicle_process:
   watchdog_s: 3.0             # s of wall time without an awaited answer before lockstep declares the ground lost (failsafe), when the ground's process cannot be seen (another host); a ground seen gone is lost at once, one seen alive is waited for

@@ -363,6 +363,10 @@ class Sensors:
     velocity_noise: float = _f(rng=(0.0, 1.0))
     velocity_source: str = _f(choices=("noisy_truth", "differentiated"))
     velocity_cutoff_hz: float = _f(rng=(0.1, 1000.0))
+    pose_path: str = _f(choices=("downlink", "mocap"))
+    mocap_rate_hz: float = _f(rng=(1.0, 1000.0))
+    mocap_latency_s: float = _f(rng=(0.0, 1.0))
+    mocap_sends_rates: bool = _f()
 
 
 @dataclass(frozen=True)
@@ -701,6 +705,10 @@ def _cross_checks(cfg: Config) -> None:
     ticks = c.law_rate_hz / c.pose_rate_hz
     if abs(ticks - round(ticks)) > 1e-9:
         raise ConfigError(f"config key 'control.pose_rate_hz' = {c.pose_rate_hz} must divide law_rate_hz = {c.law_rate_hz}")
+    mt = c.law_rate_hz / cfg.sensors.mocap_rate_hz
+    if abs(mt - round(mt)) > 1e-9:
+        raise ConfigError(f"config key 'sensors.mocap_rate_hz' = {cfg.sensors.mocap_rate_hz:g} must divide "
+                          f"control.law_rate_hz = {c.law_rate_hz:g}")
     dt_us = 1e6 / c.law_rate_hz
     if abs(dt_us - round(dt_us)) > 1e-9 or round(dt_us) % 4:
         raise ConfigError(f"config key 'control.law_rate_hz' = {c.law_rate_hz} must give a tick of a whole multiple of 4 us")

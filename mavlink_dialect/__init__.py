@@ -44,6 +44,8 @@ __all__ = [
     "DIALECT_NAME",
     "GROUND_COMPID",
     "GROUND_SYSID",
+    "MOCAP_COMPID",
+    "MOCAP_SYSID",
     "MODULE_NAME",
     "TRUTH_COMPID",
     "VEHICLE_COMPID",
@@ -75,6 +77,12 @@ TRUTH_COMPID = 25  # MAV_COMP_ID_USER1: SIM_TRUTH's own component, so the
 # vehicle link's sequence numbers stay unbroken by log-only messages.
 GROUND_SYSID = 255
 GROUND_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER
+# The motion-capture bridge (sensors.pose_path: mocap) is a system of its own, as a
+# real bridge is: not the vehicle (whose sysid 1 would make its ODOMETRY look like
+# the autopilot's own estimate) and not the ground; 197 is common.xml's
+# MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY, the nearest id for an external pose source.
+MOCAP_SYSID = 200
+MOCAP_COMPID = 197
 
 # Bump when the way the module is generated or compiled changes (mavgen
 # options, file layout): it enters the cache key, so old caches are ignored.

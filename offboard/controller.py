@@ -3,9 +3,18 @@
 Event driven: :meth:`GroundController.on_pose` is called once per pose and
 stamps its reply with that pose's time; it reads no clock, so the same code
 answers the SIL in either clock mode and, later, a real vehicle.
+
+The disturbance model needs each pose's thrust state ``u`` (FL_VEHICLE_STATE of
+the same time). On the radio downlink (``sensors.pose_path: downlink``) it comes
+just before its pose. From a motion-capture system (``mocap``) the pose comes
+straight and the state later, over the radio: the pose is answered at once,
+predicted with the latest known ``u``, and the model trains on it when its state
+arrives (:meth:`GroundController.on_vehicle_state`), in pose order, so it learns
+from the same pairs as if the state had come first.
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,19 +57,59 @@ class GroundController:
         self.trajectory = make_trajectory(cfg.trajectory)
         self.disturbance = make_disturbance_model(cfg)
         self.vehicle_state: dict[int, tuple[float, float, float]] = {}
+        # the motion-capture path: states arrive after their poses (module docstring)
+        self.deferred = cfg.sensors.pose_path == "mocap"
+        # a state matches a pose within a quarter of the state period: the pose's time is
+        # mapped from the motion-capture clock (TIMESYNC, tens of us), the state's is exact
+        self.match_tol_us = int(0.25e6 / cfg.sensors.mocap_rate_hz)
+        self.states: deque = deque(maxlen=64)     # (t_usec, u, u_dot, u_des), arrival order
+        self.latest: tuple | None = None          # the newest state by time
+        self.pending: deque = deque()             # (pose, fresh) answered, not yet trained on
+        self.untrained = 0                        # poses whose state never came (trained as u unknown)
 
     def on_vehicle_state(self, t_usec: int, u: float, u_dot: float, u_des: float) -> None:
-        self.vehicle_state = {t_usec: (u, u_dot, u_des)}
+        if not self.deferred:
+            self.vehicle_state = {t_usec: (u, u_dot, u_des)}
+            return
+        st = (t_usec, u, u_dot, u_des)
+        self.states.append(st)
+        if self.latest is None or t_usec > self.latest[0]:
+            self.latest = st
+        self._train_pending()
+
+    def _train_pending(self) -> None:
+        """Train, in pose order, on every answered pose whose state is here; a pose
+        older than the newest state by more than the tolerance has lost its state
+        (states come in order) and is trained on as one whose ``u`` is unknown."""
+        tol = self.match_tol_us
+        while self.pending:
+            pose, fresh = self.pending[0]
+            st = nearest_state(self.states, pose.t_usec, tol)
+            if st is None:
+                if self.latest is None or self.latest[0] <= pose.t_usec + tol:
+                    return                      # may still come
+                self.untrained += 1
+            self.pending.popleft()
+            self.disturbance.train(pose.t_usec * 1e-6, pose.p_w, pose.v_w, pose.q_wb,
+                                   st[1] if st else None, fresh)
 
     def on_pose(self, pose: Pose, fresh: bool = True) -> Reply:
         """The reply to one pose. ``fresh`` False: the pose follows a gap (lost
         or late poses); the disturbance model is told not to learn across it."""
         t = pose.t_usec * 1e-6
         ref = self.trajectory.sample(t)
-        vs = self.vehicle_state.get(pose.t_usec)
-        self.disturbance.observe(t, pose.p_w, pose.v_w, pose.q_wb,
-                                 vs[0] if vs else None, vs[1] if vs else None, fresh,
-                                 omega_b=pose.omega_b, psi_ddot=ref.psi_ddot)
+        if self.deferred:
+            self.pending.append((pose, fresh))
+            self._train_pending()
+            st = nearest_state(self.states, pose.t_usec, self.match_tol_us) or self.latest
+            self.disturbance.predict_at(t, pose.p_w, pose.v_w, pose.q_wb,
+                                        st[1] if st else None, st[2] if st else None,
+                                        omega_b=pose.omega_b, psi_ddot=ref.psi_ddot)
+        else:
+            vs = self.vehicle_state.get(pose.t_usec)
+            self.disturbance.observe(t, pose.p_w, pose.v_w, pose.q_wb,
+                                     vs[0] if vs else None, vs[1] if vs else None, fresh,
+                                     omega_b=pose.omega_b, psi_ddot=ref.psi_ddot)
         f_e, f_e_dot, f_e_ddot = self.disturbance.predict()
         yaw = (ref.psi, ref.psi_dot, ref.psi_ddot)
         if self.cascaded:
@@ -68,3 +117,13 @@ class GroundController:
             return Reply(pose.t_usec, None, yaw, f_e, f_e_dot, f_e_ddot, ref, att)
         s = snap_ff(pose.p_w, pose.v_w, ref, self.k1, self.k2, self.k3, self.k4, f_e, f_e_dot, f_e_ddot)
         return Reply(pose.t_usec, s, yaw, f_e, f_e_dot, f_e_ddot, ref)
+
+
+def nearest_state(states, t_usec: int, tol_us: int):
+    """The state (``(t_usec, ...)``) nearest ``t_usec`` within ``tol_us``, or None."""
+    best = None
+    for st in states:
+        d = abs(st[0] - t_usec)
+        if d <= tol_us and (best is None or d < abs(best[0] - t_usec)):
+            best = st
+    return best

@@ -35,6 +35,21 @@ class DisturbanceModel(Protocol):
         ``fresh`` is False for a pose that follows a gap in the pose stream:
         a learner must not difference across it (no training pair)."""
 
+    def train(self, t: float, p_w: np.ndarray, v_w: np.ndarray, q_wb: np.ndarray,
+              u: float | None, fresh: bool = True) -> None:
+        """The learning half of :meth:`observe`: take the pose at ``t`` with its
+        thrust ``u`` (``None``: never known). Called in pose order, once per pose,
+        possibly later than the pose was answered (the motion-capture path: the
+        state arrives after the pose)."""
+
+    def predict_at(self, t: float, p_w: np.ndarray, v_w: np.ndarray, q_wb: np.ndarray,
+                   u: float | None, u_dot: float | None, omega_b: np.ndarray | None = None,
+                   psi_ddot: float = 0.0) -> None:
+        """The answering half of :meth:`observe`: ``f_e`` and its derivatives at
+        this pose from what has been learned so far, with the thrust ``u`` given
+        (the pose's own, or the latest known); read it with :meth:`predict`.
+        ``observe`` is ``train`` then ``predict_at``."""
+
     def predict(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(f_e, f_e_dot, f_e_ddot)`` at the last observed pose, world ENU."""
 
@@ -43,6 +58,12 @@ class ZeroDisturbance:
     """``f_e = 0``: the law without a disturbance model."""
 
     def observe(self, t, p_w, v_w, q_wb, u, u_dot, fresh=True, omega_b=None, psi_ddot=0.0) -> None:
+        pass
+
+    def train(self, t, p_w, v_w, q_wb, u, fresh=True) -> None:
+        pass
+
+    def predict_at(self, t, p_w, v_w, q_wb, u, u_dot, omega_b=None, psi_ddot=0.0) -> None:
         pass
 
     def predict(self):
@@ -135,6 +156,12 @@ class LearnedDisturbance:
         ``psi_ddot`` is the caller's (the ground passes the reference's: the
         pose carries no angular acceleration).
         """
+        self.train(t, p_w, v_w, q_wb, u, fresh)
+        self.predict_at(t, p_w, v_w, q_wb, u, u_dot, omega_b, psi_ddot)
+
+    def train(self, t, p_w, v_w, q_wb, u, fresh=True) -> None:
+        """Append this pose (with its thrust ``u``) to the history and train on
+        the pair it completes; ``u`` None or ``fresh`` False empties the history."""
         R = _rot(q_wb)
         z = R[:, 2]
         psi = float(np.arctan2(R[1, 0], R[0, 0]))
@@ -154,6 +181,13 @@ class LearnedDisturbance:
                 if self.model.update(xi, y):
                     self.trained += 1
                     self.last_y = y
+
+    def predict_at(self, t, p_w, v_w, q_wb, u, u_dot, omega_b=None, psi_ddot=0.0) -> None:
+        """``f_e`` and its derivatives at this pose, with thrust ``u`` and its
+        rate (``u`` None: the derivatives are sent as zero)."""
+        R = _rot(q_wb)
+        z = R[:, 2]
+        psi = float(np.arctan2(R[1, 0], R[0, 0]))
         # predict at this pose: the features' sines and cosines once (ISSGPR.jet)
         xi = self._xi(p_w, v_w, psi)
         jet = self.model.jet(xi)
@@ -198,6 +232,12 @@ class L1Disturbance:
 
     def observe(self, t, p_w, v_w, q_wb, u, u_dot, fresh=True, omega_b=None, psi_ddot=0.0) -> None:
         self.est.observe(t, p_w, v_w, q_wb, u, u_dot, fresh)
+
+    def train(self, t, p_w, v_w, q_wb, u, fresh=True) -> None:
+        self.est.observe(t, p_w, v_w, q_wb, u, None, fresh)
+
+    def predict_at(self, t, p_w, v_w, q_wb, u, u_dot, omega_b=None, psi_ddot=0.0) -> None:
+        pass                        # the estimate does not depend on this pose's u: f_e as adapted so far
 
     def predict(self):
         return self.est.predict()

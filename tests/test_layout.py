@@ -111,7 +111,7 @@ PURE = ["vehicle_sil.law", "vehicle_sil.onboard", "vehicle_sil.dynamics", "vehic
         "offboard.controller", "offboard.pose_source", "offboard.issgpr", "offboard.l1",
         "offboard.cascade", "offboard.hyperparams", "offboard.minsnap", "offboard.kinds", "offboard.flatness",
         "offboard.waypoints", "offboard.samples", "offboard.trajfiles", "offboard.shapes",
-        "mavlink_dialect.frames"]
+        "mavlink_dialect.frames", "mavlink_dialect.differencing", "vehicle_sil.mocap"]
 FORBIDDEN = {"socket", "time", "select", "pymavlink", "datetime", "threading", "subprocess", "asyncio",
              "selectors", "signal", "multiprocessing"}
 

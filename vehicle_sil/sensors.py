@@ -7,6 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
+# the differenced velocity of a pose stream is shared with the ground (which
+# differences the motion-capture stream itself): one implementation, in the wire package
+from mavlink_dialect.differencing import DifferencedVelocity  # noqa: F401  (vehicle_sil.node imports it from here)
+
 
 class NoiseBlock:
     """Rows of ``width`` independent N(0, sigma_i^2) draws, ``block`` rows at a time."""
@@ -47,25 +51,3 @@ def perturb_quaternion(q, dx: float, dy: float, dz: float) -> tuple:
     nz = z + w * hz + x * hy - y * hx
     n = (nw * nw + nx * nx + ny * ny + nz * nz) ** -0.5
     return (nw * n, nx * n, ny * n, nz * n)
-
-
-class DifferencedVelocity:
-    """Velocity as a motion-capture ground station estimates it: the finite
-    difference of successive (noisy) positions, low-passed by a first-order
-    filter of cutoff ``cutoff_hz``, discretised exactly for the sample period
-    ``T``: ``v <- v + (1 - exp(-2 pi f_c T)) ((p_k - p_{k-1}) / T - v)``. It
-    lags the true velocity and passes the position noise differentiated."""
-
-    def __init__(self, cutoff_hz: float, period_s: float, p0, v0=(0.0, 0.0, 0.0)):
-        import math
-        self.T = period_s
-        self.a = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * period_s)
-        self.p = tuple(p0)
-        self.v = tuple(v0)
-
-    def update(self, p_meas) -> tuple[float, float, float]:
-        inv = 1.0 / self.T
-        a = self.a
-        self.v = tuple(v + a * ((pm - pp) * inv - v) for v, pm, pp in zip(self.v, p_meas, self.p))
-        self.p = tuple(p_meas)
-        return self.v
