@@ -15,9 +15,16 @@ if __name__ == "__main__":              # python -m offboard.cli (as quadfl fly 
 import argparse  # noqa: E402
 import sys  # noqa: E402
 
-from configs.schema import fixed_duration, load_config  # noqa: E402
+from configs.schema import ConfigError, fixed_duration, load_config  # noqa: E402
 from tools.cli import add_version, parse_set, run_main, run_node  # noqa: E402
 from tools.procnet import udp_peer_alive  # noqa: E402
+
+
+def _udpin(spec: str) -> tuple[str, int]:
+    parts = spec.split(":")
+    if len(parts) != 3 or parts[0] != "udpin" or not parts[2].isdigit() or not 0 < int(parts[2]) < 65536:
+        raise ConfigError(f"--pose-source expects udpin:HOST:PORT, got '{spec}'")
+    return parts[1], int(parts[2])
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stats", help="write run statistics (JSON) here")
     r.add_argument("--timesync", action="store_true",
                    help="run TIMESYNC with the vehicle (realtime) and stamp the log with measured times on its clock")
+    r.add_argument("--pose-source", help="sensors.pose_path mocap: where the motion-capture bridge's ODOMETRY "
+                   "comes in, udpin:HOST:PORT (offboard/README.md)")
     rp = sub.add_parser("replay", help="feed a recorded downlink into a fresh ground and compare its answers")
     rp.add_argument("tlog", help="RUN_DIR/offboard.tlog")
     rp.add_argument("--config", help="the run's config.yaml (default: beside the tlog)")
@@ -56,7 +65,11 @@ def main(argv=None) -> int:
     cfg = load_config(args.config, over)
     fixed_duration(cfg)                 # duration: auto is quadfl fly's to resolve: here, --duration
     from offboard.node import GroundNode, parse_udpout
-    node = GroundNode(cfg, parse_udpout(args.vehicle), args.out, timesync=args.timesync, peer_alive=udp_peer_alive)
+    pose_source = _udpin(args.pose_source) if args.pose_source else None
+    if cfg.sensors.pose_path == "mocap" and pose_source is None:
+        raise ConfigError("sensors.pose_path is mocap: give the bridge's endpoint, --pose-source udpin:HOST:PORT")
+    node = GroundNode(cfg, parse_udpout(args.vehicle), args.out, timesync=args.timesync, peer_alive=udp_peer_alive,
+                      pose_source=pose_source)
     return run_node(node, args.stats, "offboard")
 
 

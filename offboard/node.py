@@ -24,7 +24,7 @@ from configs.schema import Config, shared_hash
 from mavlink_dialect.tlog import TlogWriter
 from mavlink_dialect.wire import Receiver, enable_signing, load_key, strip_signature, validate
 from offboard.controller import GroundController
-from offboard.pose_source import OdometryPoseSource
+from offboard.pose_source import MocapPoseSource, OdometryPoseSource, mocap_offset_us
 
 RCVBUF_BYTES = 4 << 20
 LIVENESS_PERIOD_S = 0.25     # s of wall time between checks that a silent vehicle's process is alive
@@ -50,7 +50,7 @@ def parse_udpout(spec: str) -> tuple[str, int]:
 
 class GroundNode:
     def __init__(self, cfg: Config, vehicle: tuple[str, int], tlog_path: str,
-                 timesync: bool = False, peer_alive=None):
+                 timesync: bool = False, peer_alive=None, pose_source: tuple[str, int] | None = None):
         self.cfg = cfg
         self.peer_alive = peer_alive        # addr -> True | False | None (cannot tell)
         # TIMESYNC (realtime): the vehicle clock's offset from ours, so that this log can be
@@ -85,18 +85,62 @@ class GroundNode:
             enable_signing(self.mav, key, int((time.time() - 1420070400) * 1e5))
         self.ctl = GroundController(cfg)
         self.poses = OdometryPoseSource()
+        self.pose_sock = None
+        if cfg.sensors.pose_path == "mocap":
+            self._init_mocap(pose_source)
         self.shared = shared_hash(cfg)
         self.next_hb_us = 0
         self.last_t_us = 0
         self.counts = {"poses": 0, "replies": 0, "statustext": 0, "hello_repeats": 0, "stale_poses": 0, "pose_gaps": 0,
                        "pose_gap_max_us": 0}
-        period_us = 1e6 / cfg.control.pose_rate_hz
+        period_us = 1e6 / (cfg.sensors.mocap_rate_hz if cfg.sensors.pose_path == "mocap" else cfg.control.pose_rate_hz)
         self.gap_us = 1.5 * period_us               # a pose later than this after the last is after a gap
         self.report_gap_us = max(0.1e6, 10 * period_us)
         self.dist_every = max(1, round(cfg.control.pose_rate_hz / cfg.ground.disturbance_rate_hz))
         self.compute_s: list[float] = []
         self.done = False
         self.replayed = None          # a list while replaying a log (offboard/replay.py)
+
+    def _init_mocap(self, pose_source) -> None:
+        """``sensors.pose_path: mocap``: poses come from a motion-capture bridge on
+        their own socket (``--pose-source udpin:HOST:PORT``), stamped on its clock:
+        on the vehicle's by TIMESYNC when it runs (realtime), else taken as one
+        clock (the lockstep SIL's motion capture is the vehicle's clock)."""
+        cfg = self.cfg
+        self.poses = MocapPoseSource(md.MOCAP_SYSID, cfg.sensors.velocity_cutoff_hz, 1.0 / cfg.sensors.mocap_rate_hz,
+                                     cfg.trajectory.start[:3], offset_us=None if self.timesync else 0)
+        self.pose_rx = Receiver(md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID), md.MOCAP_SYSID)
+        self.pose_peer = None
+        if pose_source is None:
+            return                      # a replay: the recorded poses come through _on_message
+        self.pose_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.pose_sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+        try:
+            self.pose_sock.bind(pose_source)
+        except OSError as e:
+            raise GroundError(f"--pose-source: cannot bind udp {pose_source[0]}:{pose_source[1]}: {e.strerror}") from None
+        self.pose_sock.setblocking(False)
+
+    def _recv_poses(self) -> None:
+        """Each datagram on the pose socket, one at a time, with the radio read
+        first: what the vehicle sent before a pose reached us is handled before it
+        (lockstep's order; the vehicle keeps the other half, vehicle_sil.node)."""
+        while True:
+            try:
+                data, addr = self.pose_sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            if self.pose_peer is not None and addr != self.pose_peer:
+                self.pose_rx.rejects.foreign += 1          # the first bridge heard is the one
+                continue
+            for msg in self._recv():
+                self._on_message(msg)
+            for msg in self.pose_rx.decode_datagram(data):
+                self.pose_peer = addr
+                if validate(msg) is None:
+                    self._on_message(msg)
 
     # ------------------------------------------------------------------ io --
     def _log(self, t_pose_us: int, buf: bytes) -> None:
@@ -143,6 +187,8 @@ class GroundNode:
             self.ts_best_rtt_ns = rtt
             first = self.ts_offset_ns is None
             self.ts_offset_ns = msg.tc1 - (msg.ts1 + rtt // 2)
+            if isinstance(self.poses, MocapPoseSource):
+                self.poses.offset_us = mocap_offset_us(self.ts_offset_ns)
             if first:
                 self._flush_pending()
         else:
@@ -290,9 +336,10 @@ class GroundNode:
         if self.timesync:
             wait = min(wait, 1.0)
         last_rx = time.monotonic()
+        socks = [self.sock] if self.pose_sock is None else [self.sock, self.pose_sock]
         while not self.done:
             self._timesync_tick()
-            r, _, _ = select.select([self.sock], [], [], wait)
+            r, _, _ = select.select(socks, [], [], wait)
             if not r:
                 quiet = time.monotonic() - last_rx
                 alive = self._vehicle_alive()
@@ -311,6 +358,11 @@ class GroundNode:
                 self._on_message(msg)
                 if self.done:
                     break
+            if self.pose_sock is not None and not self.done:
+                n0 = self.counts["poses"]
+                self._recv_poses()
+                if self.counts["poses"] != n0:
+                    last_rx = time.monotonic()
 
     def _on_message(self, msg) -> None:
         typ = msg.get_type()
@@ -386,6 +438,11 @@ class GroundNode:
         import numpy as np
         dist = self.ctl.disturbance
         out = {"counts": dict(self.counts), "pose_rejected": self.poses.rejected,
+               "mocap": ({"foreign": self.poses.foreign, "unmapped": self.poses.unmapped,
+                          "differenced_v": self.poses.differenced_v, "differenced_w": self.poses.differenced_w,
+                          "untrained": self.ctl.untrained, "pose_peer": list(self.pose_peer or ()),
+                          "pose_rx_rejected": self.pose_rx.rejects.as_dict()}
+                         if isinstance(self.poses, MocapPoseSource) else None),
                "learner": ({"trained": dist.trained, "samples_total": dist.model.n_samples_,
                             "rejected": dist.model.n_rejected_, "loaded": dist.loaded}
                            if hasattr(dist, "model") else None),

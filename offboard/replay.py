@@ -43,7 +43,7 @@ def replay_ground(tlog: Path, config: Path | None = None) -> dict:
     cfg, records = load_recording(tlog, config, expect=GROUND_LOG)
     if not records:
         raise ReplayError(f"{tlog}: no MAVLink records of our dialect (not a tlog, or another dialect)")
-    downlink = [(t, m) for t, m in records if m.get_srcSystem() == md.VEHICLE_SYSID]
+    downlink = [(t, m) for t, m in records if m.get_srcSystem() in (md.VEHICLE_SYSID, md.MOCAP_SYSID)]
     recorded = [(t, m) for t, m in records
                 if m.get_srcSystem() == md.GROUND_SYSID and m.get_srcComponent() == md.GROUND_COMPID
                 and m.get_type() in _FLIGHT]

@@ -88,6 +88,12 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
         vcmd += ["--speed", str(speed)]
     if gcs is not None:
         vcmd += ["--gcs", gcs]
+    mocap_port = None
+    if cfg.sensors.pose_path == "mocap":
+        # the ground's pose socket, named to both before either starts (a free port, closed
+        # and passed on: the small race MAVLINK.md notes)
+        mocap_port = free_udp_port()
+        vcmd += ["--mocap", f"udpout:127.0.0.1:{mocap_port}"]
     vcmd.append("--supervised")                 # we watch the ground's process: see below
     # The children run in their own process group: a terminal's Ctrl-C reaches this front
     # end only, which passes it on (_stop_children) once it has stopped showing what they
@@ -100,11 +106,18 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     backstop = cfg.vehicle_process.peer_alive_backstop_s
     children: list[subprocess.Popen] = []
     try:
-        return _fly_children(cfg, cfg_path, out, clock, vcmd, env, show, backstop, children, plot)
+        return _fly_children(cfg, cfg_path, out, clock, vcmd, env, show, backstop, children, plot, mocap_port)
     except BaseException:
         stopping.set()
         _stop_children(children, backstop)
         raise
+
+
+def free_udp_port() -> int:
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def _stop_children(children: list[subprocess.Popen], backstop_s: float) -> None:
@@ -123,7 +136,7 @@ def _stop_children(children: list[subprocess.Popen], backstop_s: float) -> None:
 
 
 def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], env: dict, show, backstop: float,
-                  children: list[subprocess.Popen], plot: bool) -> dict:
+                  children: list[subprocess.Popen], plot: bool, mocap_port: int | None = None) -> dict:
     py = sys.executable
     wall0 = time.perf_counter()
     veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
@@ -153,7 +166,8 @@ def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], e
     tv.start()
     gcmd = [py, "-m", "offboard.cli", "run", "--config", str(cfg_path), "--vehicle",
             f"udpout:127.0.0.1:{port}", "--out", str(out / "offboard.tlog"),
-            "--stats", str(out / "offboard_stats.json")] + (["--timesync"] if clock == "realtime" else [])
+            "--stats", str(out / "offboard_stats.json")] + (["--timesync"] if clock == "realtime" else []) \
+        + ([] if mocap_port is None else ["--pose-source", f"udpin:127.0.0.1:{mocap_port}"])
     gnd = subprocess.Popen(gcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                            process_group=0)
     children.append(gnd)

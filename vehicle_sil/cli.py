@@ -21,12 +21,12 @@ from tools.cli import (add_link_options, add_version, bind_udp, link_overrides, 
 from tools.procnet import udp_peer_alive  # noqa: E402
 
 
-def _gcs(spec: str | None):
+def _gcs(spec: str | None, opt: str = "--gcs"):
     if spec is None:
         return None
     parts = spec.split(":")
     if len(parts) != 3 or parts[0] != "udpout" or not parts[2].isdigit() or not 0 < int(parts[2]) < 65536:
-        raise ConfigError(f"--gcs expects udpout:HOST:PORT, got '{spec}'")
+        raise ConfigError(f"{opt} expects udpout:HOST:PORT, got '{spec}'")
     return parts[1], int(parts[2])
 
 
@@ -47,6 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lockstep (default): simulated time, waits for each answer; realtime: the wall clock")
     r.add_argument("--speed", type=float, help="lockstep: cap at this many times real time")
     r.add_argument("--gcs", help="ground-station endpoint, udpout:HOST:PORT (MAVProxy, QGroundControl)")
+    r.add_argument("--mocap", help="sensors.pose_path mocap: the ground's pose endpoint, udpout:HOST:PORT "
+                   "(this process plays the motion-capture system)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     r.add_argument("--stats", help="write run statistics (JSON) here")
     r.add_argument("--progress", action="store_true", help="print the simulated time every second")
@@ -77,11 +79,13 @@ def main(argv=None) -> int:
     if args.speed is not None and not args.speed > 0:
         raise ConfigError(f"--speed must be > 0, got {args.speed}")
     gcs = _gcs(args.gcs)
+    mocap = _gcs(args.mocap, "--mocap")
     from vehicle_sil.node import RCVBUF_BYTES, VehicleNode
     sock = bind_udp(args.host, args.port, RCVBUF_BYTES, "vehicle-sil")
     host, port = sock.getsockname()
     node = VehicleNode(cfg, sock, args.out, clock=args.clock, speed=args.speed, gcs=gcs,
-                       progress=args.progress, peer_alive=udp_peer_alive, supervised=args.supervised)
+                       progress=args.progress, peer_alive=udp_peer_alive, supervised=args.supervised,
+                       mocap=mocap)
     print(f"vehicle-sil: listening on udp {host}:{port}", flush=True)
     return run_node(node, args.stats, "vehicle-sil")
 

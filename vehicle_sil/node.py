@@ -51,6 +51,7 @@ from vehicle_sil import seeds
 from vehicle_sil.link import DelayLine
 from vehicle_sil.link_config import links_from_config
 from vehicle_sil.onboard import ACCEPTED, FAILSAFE, MODE_NAMES, STALE, TOO_OLD, FailsafeGains, Onboard
+from vehicle_sil.mocap import MocapSchedule, mocap_odometry_fields
 from vehicle_sil.sensors import DifferencedVelocity, NoiseBlock, perturb_quaternion, perturb_rotation
 from vehicle_sil.wind import make_disturbance
 
@@ -87,7 +88,8 @@ class Counters:
 class VehicleNode:
     def __init__(self, cfg: Config, sock: socket.socket, tlog_path: str, clock: str = "lockstep",
                  speed: float | None = None, gcs: tuple[str, int] | None = None,
-                 progress: bool = False, peer_alive=None, supervised: bool = False):
+                 progress: bool = False, peer_alive=None, supervised: bool = False,
+                 mocap: tuple[str, int] | None = None):
         self.cfg = cfg
         self.sock = sock
         self.clock = clock
@@ -147,6 +149,7 @@ class VehicleNode:
         pv, vv, av, gv = sn.position_noise ** 2, sn.velocity_noise ** 2, sn.attitude_noise ** 2, sn.gyro_noise ** 2
         self.pose_cov = self._cov21(pv, av)
         self.vel_cov = self._cov21(vv, gv)
+        self._init_mocap(mocap)
 
         # the onboard stack (modes, command validity, failsafe, law): pure, vehicle_sil/onboard.py
         psi0 = cfg.trajectory.start[3]
@@ -171,6 +174,80 @@ class VehicleNode:
         self.jitter_us: list[float] = []
         self.wall_start = None
         self.wall_end = None
+
+    def _init_mocap(self, mocap) -> None:
+        """``sensors.pose_path: mocap``: this process also plays the motion-capture
+        system (vehicle_sil/mocap.py), sending the pose on its own socket, from
+        its own system id, to ``mocap`` (the ground's --pose-source)."""
+        sn = self.cfg.sensors
+        self.mocap = None
+        self.mocap_line = None
+        if sn.pose_path != "mocap":
+            return
+        if mocap is None:
+            raise VehicleError("sensors.pose_path is mocap: give the ground's pose endpoint, --mocap udpout:HOST:PORT")
+        self.mocap = mocap
+        self.mocap_sched = MocapSchedule(self.cfg.control.law_rate_hz, sn.mocap_rate_hz, sn.mocap_latency_s)
+        self.pose_div = self.mocap_sched.every          # the pose (and state) rate is the mocap's
+        self.mocap_line = DelayLine()
+        self.mav_mocap = md.new_mavlink(md.MOCAP_SYSID, md.MOCAP_COMPID)
+        self.mocap_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.mocap_sock.bind(("127.0.0.1" if mocap[0].startswith("127.") else "0.0.0.0", 0))
+        self.mocap_sock.setblocking(False)
+        self.mocap_rates = sn.mocap_sends_rates
+        if self.vel_est is not None:                    # the ground differences the positions itself
+            self.vel_est = None
+            self.mocap_sends_v = False
+        else:
+            self.mocap_sends_v = True
+
+    def _sample_mocap(self, t_us: int) -> None:
+        """One motion-capture sample: the noisy pose to the ground on the wired
+        mocap link, the thrust state on the radio downlink (the learner's u)."""
+        m = self.mod
+        pl = self.plant
+        n = self.pose_noise.next()
+        p = pl.p_w
+        v = pl.v_w
+        q = perturb_quaternion(pl.q_wb, n[6], n[7], n[8])
+        p_ned, q_ned, v_ned, w_frd = mocap_odometry_fields(
+            (p[0] + n[0], p[1] + n[1], p[2] + n[2]),
+            (v[0] + n[3], v[1] + n[4], v[2] + n[5]) if self.mocap_sends_v else None,
+            q, pl.omega_b if self.mocap_rates else None)
+        th = self.onboard.thrust
+        self._send_down(m.MAVLink_fl_vehicle_state_message(t_us, th.u, th.u_dot, th.u_des, self.onboard.mode))
+        sched = self.mocap_sched
+        od = m.MAVLink_odometry_message(
+            sched.stamp_us(t_us), m.MAV_FRAME_LOCAL_NED, m.MAV_FRAME_LOCAL_NED, p_ned[0], p_ned[1], p_ned[2],
+            list(q_ned), v_ned[0], v_ned[1], v_ned[2], w_frd[0], w_frd[1], w_frd[2],
+            self.pose_cov, self.vel_cov, 0, m.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+        buf = md.pack(od, self.mav_mocap)
+        self._log(t_us, buf)
+        t_r = sched.arrival_us(t_us)
+        self.mocap_line.push(t_r, buf)
+        self.c.poses_sent += 1
+        if self.clock == "lockstep" and not self.ground_lost and not self.replaying:
+            self.release[t_us] = t_r
+            if len(self.release) > 4 * self.release_keep:
+                cut = t_us - self.release_keep * self.tick_us * self.pose_div
+                self.release = {k: v for k, v in self.release.items() if k >= cut}
+            self.awaiting.append([t_us, sched.answer_due_us(t_us, self.uplink.min_latency_us), False])
+
+    def _mocap_tick(self, t_us: int) -> None:
+        """Send the motion-capture samples due now; in lockstep, before a downlink
+        packet goes, wait for the answers to the samples that reached the ground."""
+        nt = self.mocap_line.next_time()
+        if nt is not None and nt <= t_us:
+            for buf in self.mocap_line.pop_due(t_us):
+                try:
+                    self.mocap_sock.sendto(buf, self.mocap)
+                except OSError:
+                    pass
+        if self.clock == "lockstep" and self.down_line.next_time() is not None and self.down_line.next_time() <= t_us:
+            # the ground must see the poses and the states in the order they reach it, though
+            # they come on two sockets: before a downlink packet arriving now is sent, every
+            # pose that reached the ground by now is answered (received, hence processed)
+            self._wait_answers(t_us + self.uplink.min_latency_us)
 
     # ------------------------------------------------------------ helpers --
     @staticmethod
@@ -491,6 +568,9 @@ class VehicleNode:
             self._announce_mode()
 
     def _sample_pose(self, t_us: int) -> None:
+        if self.mocap is not None:
+            self._sample_mocap(t_us)
+            return
         m = self.mod
         pl = self.plant
         n = self.pose_noise.next()
@@ -602,6 +682,11 @@ class VehicleNode:
         n_ticks = self.n_ticks
         c = self.c
         u_max = P.u_max
+        mocap_line = self.mocap_line
+        if mocap_line is not None and not lockstep:
+            # realtime: the motion-capture clock is the host's, read at each sample's scheduled
+            # instant (the vehicle's clock is perf_counter from wall0)
+            self.mocap_sched.clock_origin_us = time.monotonic_ns() // 1000 - int((time.perf_counter() - wall0) * 1e6)
         thr_on = False          # the thrust command was at a limit last period
         sat_on = False          # the mixer saturated last period
         for k in range(n_ticks + 1):
@@ -646,6 +731,8 @@ class VehicleNode:
                 self._send_gcs(self._heartbeat())
                 if self.progress and k:
                     print(f"vehicle-sil: t = {t_us / 1e6:.0f} / {cfg.duration:g} s", file=sys.stderr)
+            if mocap_line is not None:
+                self._mocap_tick(t_us)
             if self.down_line.next_time() is not None and self.down_line.next_time() <= t_us:
                 self._send_due(t_us)
             if self.gcs_sock is not None and k % gcs_div == 0:
