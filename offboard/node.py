@@ -139,7 +139,8 @@ class GroundNode:
                 self._on_message(msg)
             for msg in self.pose_rx.decode_datagram(data):
                 self.pose_peer = addr
-                if validate(msg) is None:
+                # ODOMETRY's values are checked by MocapPoseSource (NaN: not measured); the rest by the wire
+                if msg.get_type() == "ODOMETRY" or validate(msg) is None:
                     self._on_message(msg)
 
     # ------------------------------------------------------------------ io --

@@ -58,6 +58,12 @@ class OdometryPoseSource:
 
 
 MAV_ESTIMATOR_TYPE_MOCAP = 6    # common.xml MAV_ESTIMATOR_TYPE (tests check it against the dialect)
+# the wire's bounds on ODOMETRY (mavlink_dialect.wire._LIMITS): m, m/s, rad/s
+_P_MAX, _V_MAX, _W_MAX = 1e6, 1e4, 1e3
+
+
+def _bounded(vals, bound: float) -> bool:
+    return all(math.isfinite(v) and abs(v) <= bound for v in vals)
 
 
 def mocap_to_vehicle_usec(t_mocap_usec: int, offset_us: int) -> int:
@@ -121,8 +127,13 @@ class MocapPoseSource:
         if msg.get_srcSystem() != self.sysid or msg.estimator_type != MAV_ESTIMATOR_TYPE_MOCAP:
             self.foreign += 1
             return None
-        pq = (msg.x, msg.y, msg.z, *msg.q)
-        if not all(math.isfinite(v) for v in pq):
+        # the wire's value check (wire.validate) refuses a NaN anywhere; from a bridge a NaN
+        # velocity or rate means "not measured", so the check is this one: position and
+        # attitude finite and bounded, velocity and rates bounded where finite
+        if not (_bounded((msg.x, msg.y, msg.z), _P_MAX) and _bounded(msg.q, 1.5)
+                and all(not math.isfinite(v) or abs(v) <= _V_MAX for v in (msg.vx, msg.vy, msg.vz))
+                and all(not math.isfinite(v) or abs(v) <= _W_MAX
+                        for v in (msg.rollspeed, msg.pitchspeed, msg.yawspeed))):
             self.rejected += 1
             return None
         if self.offset_us is None:

@@ -237,3 +237,12 @@ def test_mocap_schedule():
 def test_mocap_fields_leave_out_what_is_not_measured():
     p, q, v, w = mocap_odometry_fields((1.0, 2.0, 3.0), None, (1.0, 0.0, 0.0, 0.0), (0.1, 0.2, 0.3))
     assert p == (2.0, 1.0, -3.0) and all(math.isnan(x) for x in v) and w == (0.1, -0.2, -0.3)
+
+
+def test_mocap_source_checks_values_as_the_wire_does_but_lets_nan_twist_through():
+    src = MocapPoseSource(md.MOCAP_SYSID, 20.0, 0.01, offset_us=0)
+    assert src.accept(odometry(10_000, (1, 2, 3), q_yaw(0.1))) is not None          # NaN v, w: differenced
+    assert src.accept(odometry(20_000, (2e6, 2, 3), q_yaw(0.1))) is None            # absurd position
+    assert src.accept(odometry(30_000, (1, 2, 3), q_yaw(0.1), v_w=(2e4, 0, 0))) is None
+    assert src.accept(odometry(40_000, (1, 2, 3), q_yaw(0.1), omega_b=(0, 0, math.inf))) is not None
+    assert src.rejected == 2

@@ -80,6 +80,8 @@ def main(argv=None) -> int:
         raise ConfigError(f"--speed must be > 0, got {args.speed}")
     gcs = _gcs(args.gcs)
     mocap = _gcs(args.mocap, "--mocap")
+    if cfg.sensors.pose_path == "mocap" and mocap is None:
+        raise ConfigError("sensors.pose_path is mocap: give the ground's pose endpoint, --mocap udpout:HOST:PORT")
     from vehicle_sil.node import RCVBUF_BYTES, VehicleNode
     sock = bind_udp(args.host, args.port, RCVBUF_BYTES, "vehicle-sil")
     host, port = sock.getsockname()

@@ -184,16 +184,16 @@ class VehicleNode:
         self.mocap_line = None
         if sn.pose_path != "mocap":
             return
-        if mocap is None:
-            raise VehicleError("sensors.pose_path is mocap: give the ground's pose endpoint, --mocap udpout:HOST:PORT")
-        self.mocap = mocap
+        self.mocap = mocap              # None: a replay (vehicle_sil/replay.py), nothing is sent
         self.mocap_sched = MocapSchedule(self.cfg.control.law_rate_hz, sn.mocap_rate_hz, sn.mocap_latency_s)
         self.pose_div = self.mocap_sched.every          # the pose (and state) rate is the mocap's
         self.mocap_line = DelayLine()
         self.mav_mocap = md.new_mavlink(md.MOCAP_SYSID, md.MOCAP_COMPID)
-        self.mocap_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.mocap_sock.bind(("127.0.0.1" if mocap[0].startswith("127.") else "0.0.0.0", 0))
-        self.mocap_sock.setblocking(False)
+        self.mocap_sock = None
+        if mocap is not None:
+            self.mocap_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.mocap_sock.bind(("127.0.0.1" if mocap[0].startswith("127.") else "0.0.0.0", 0))
+            self.mocap_sock.setblocking(False)
         self.mocap_rates = sn.mocap_sends_rates
         if self.vel_est is not None:                    # the ground differences the positions itself
             self.vel_est = None
@@ -239,10 +239,11 @@ class VehicleNode:
         nt = self.mocap_line.next_time()
         if nt is not None and nt <= t_us:
             for buf in self.mocap_line.pop_due(t_us):
-                try:
-                    self.mocap_sock.sendto(buf, self.mocap)
-                except OSError:
-                    pass
+                if self.mocap_sock is not None:
+                    try:
+                        self.mocap_sock.sendto(buf, self.mocap)
+                    except OSError:
+                        pass
         if self.clock == "lockstep" and self.down_line.next_time() is not None and self.down_line.next_time() <= t_us:
             # the ground must see the poses and the states in the order they reach it, though
             # they come on two sockets: before a downlink packet arriving now is sent, every
@@ -568,7 +569,7 @@ class VehicleNode:
             self._announce_mode()
 
     def _sample_pose(self, t_us: int) -> None:
-        if self.mocap is not None:
+        if self.mocap_line is not None:
             self._sample_mocap(t_us)
             return
         m = self.mod
