@@ -81,7 +81,7 @@ GROUND_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER
 # real bridge is: not the vehicle (whose sysid 1 would make its ODOMETRY look like
 # the autopilot's own estimate) and not the ground; 197 is common.xml's
 # MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY, the nearest id for an external pose source.
-MOCAP_SYSID = 200
+MOCAP_SYSID = 201   # not 200: the transport branch (merged into main since) gives the ground 200
 MOCAP_COMPID = 197
 
 # Bump when the way the module is generated or compiled changes (mavgen
