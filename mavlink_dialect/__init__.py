@@ -46,6 +46,8 @@ __all__ = [
     "GROUND_IDS",
     "GROUND_SYSID",
     "GROUND_SYSIDS",
+    "MOCAP_COMPID",
+    "MOCAP_SYSID",
     "MODULE_NAME",
     "TRUTH_COMPID",
     "VEHICLE_COMPID",
@@ -88,6 +90,12 @@ LEGACY_GROUND_SYSID = 255  # the ground's ids before issue 12 (255/190): recordi
 LEGACY_GROUND_COMPID = 190  # then still replay (vehicle_sil/replay.py, offboard/replay.py)
 GROUND_SYSIDS = (GROUND_SYSID, LEGACY_GROUND_SYSID)
 GROUND_IDS = ((GROUND_SYSID, GROUND_COMPID), (LEGACY_GROUND_SYSID, LEGACY_GROUND_COMPID))
+# The motion-capture bridge (sensors.pose_path: mocap) is a system of its own, as a
+# real bridge is: not the vehicle (whose sysid 1 would make its ODOMETRY look like
+# the autopilot's own estimate) and not the ground; 197 is common.xml's
+# MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY, the nearest id for an external pose source.
+MOCAP_SYSID = 201   # not the ground's 200
+MOCAP_COMPID = 197
 
 # Bump when the way the module is generated or compiled changes (mavgen
 # options, file layout): it enters the cache key, so old caches are ignored.

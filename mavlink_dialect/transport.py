@@ -297,9 +297,14 @@ class Transport:
         (datagrams, or frames cut from a stream); never blocks."""
         return _EMPTY
 
-    def wait(self, timeout_s: float) -> bool:
+    def wait(self, timeout_s: float, also: tuple = ()) -> bool:
         """Wait up to ``timeout_s`` for input (meanwhile writing queued bytes);
-        whether something may have arrived."""
+        whether something may have arrived. ``also``: other readable objects
+        (file descriptors, sockets) to wake for, such as a motion-capture
+        bridge's socket beside the radio (sensors.pose_path: mocap)."""
+        if also:
+            r, _, _ = select.select(list(also), [], [], max(0.0, timeout_s))
+            return bool(r)
         return False
 
     def drain_output(self, timeout_s: float) -> None:
@@ -392,8 +397,8 @@ class UdpTransport(Transport):
                 out.append(unit)
         return _EMPTY if out is None else out
 
-    def wait(self, timeout_s: float) -> bool:
-        r, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
+    def wait(self, timeout_s: float, also: tuple = ()) -> bool:
+        r, _, _ = select.select([self.sock, *also] if also else [self.sock], [], [], max(0.0, timeout_s))
         return bool(r)
 
     def close(self) -> None:
@@ -497,13 +502,14 @@ class SerialTransport(Transport):
             return _EMPTY
         return [(f, None) for f in frames]
 
-    def wait(self, timeout_s: float) -> bool:
+    def wait(self, timeout_s: float, also: tuple = ()) -> bool:
         deadline = self.clock() + max(0.0, timeout_s)
+        rfds = [*self._rfds, *also] if also else self._rfds
         while True:
             nxt = self.pump()
             left = deadline - self.clock()
             t = left if nxt is None else min(left, nxt)
-            r, _, _ = select.select(self._rfds, [], [], max(0.0, t))
+            r, _, _ = select.select(rfds, [], [], max(0.0, t))
             if r:
                 return True
             if self.clock() >= deadline:

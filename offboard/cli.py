@@ -15,9 +15,21 @@ if __name__ == "__main__":              # python -m offboard.cli (as quadfl fly 
 import argparse  # noqa: E402
 import sys  # noqa: E402
 
-from configs.schema import fixed_duration, load_config  # noqa: E402
+from configs.schema import ConfigError, fixed_duration, load_config  # noqa: E402
 from tools.cli import add_version, open_link, parse_set, run_main, run_node  # noqa: E402
 from tools.procnet import udp_peer_alive  # noqa: E402
+
+
+def _udpin(spec: str) -> tuple[str, int]:
+    """``--pose-source udpin:HOST:PORT``, written as every endpoint is (mavlink_dialect/transport.py)."""
+    from mavlink_dialect.transport import EndpointError, parse_endpoint
+    try:
+        ep = parse_endpoint(spec, "--pose-source")
+    except EndpointError as e:
+        raise ConfigError(str(e)) from None
+    if ep.kind != "udpin":
+        raise ConfigError(f"--pose-source expects udpin:HOST:PORT (a motion-capture bridge sends UDP), got '{spec}'")
+    return ep.host, ep.port
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,6 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stats", help="write run statistics (JSON) here")
     r.add_argument("--timesync", action="store_true",
                    help="run TIMESYNC with the vehicle (realtime) and stamp the log with measured times on its clock")
+    r.add_argument("--pose-source", help="sensors.pose_path mocap: where the motion-capture bridge's ODOMETRY "
+                   "comes in, udpin:HOST:PORT (offboard/README.md)")
     rp = sub.add_parser("replay", help="feed a recorded downlink into a fresh ground and compare its answers")
     rp.add_argument("tlog", help="RUN_DIR/offboard.tlog")
     rp.add_argument("--config", help="the run's config.yaml (default: beside the tlog)")
@@ -58,6 +72,9 @@ def main(argv=None) -> int:
     cfg = load_config(args.config, over)
     fixed_duration(cfg)                 # duration: auto is quadfl fly's to resolve: here, --duration
     from offboard.node import GroundNode
+    pose_source = _udpin(args.pose_source) if args.pose_source else None
+    if cfg.sensors.pose_path == "mocap" and pose_source is None:
+        raise ConfigError("sensors.pose_path is mocap: give the bridge's endpoint, --pose-source udpin:HOST:PORT")
     link = open_link(args.vehicle, "--vehicle", cfg, listen=False)
     try:
         addr = None
@@ -65,7 +82,8 @@ def main(argv=None) -> int:
             host, _, port = args.vehicle.partition(":")[2].rpartition(":")
             addr = (host, int(port))
         node = GroundNode(cfg, link, addr, args.out, timesync=args.timesync,
-                          peer_alive=udp_peer_alive if link.kind == "udp" else None)   # serial: the timeouts
+                          peer_alive=udp_peer_alive if link.kind == "udp" else None,   # serial: the timeouts
+                          pose_source=pose_source)
         return run_node(node, args.stats, "offboard")
     finally:
         link.close()

@@ -44,7 +44,7 @@ def replay_ground(tlog: Path, config: Path | None = None) -> dict:
     cfg, records = load_recording(tlog, config, expect=GROUND_LOG)
     if not records:
         raise ReplayError(f"{tlog}: no MAVLink records of our dialect (not a tlog, or another dialect)")
-    downlink = [(t, m) for t, m in records if m.get_srcSystem() == md.VEHICLE_SYSID]
+    downlink = [(t, m) for t, m in records if m.get_srcSystem() in (md.VEHICLE_SYSID, md.MOCAP_SYSID)]
     recorded = [(t, m) for t, m in records
                 if (m.get_srcSystem(), m.get_srcComponent()) in md.GROUND_IDS     # today's, or a recording's from before
                 and m.get_type() in _FLIGHT]

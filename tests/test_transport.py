@@ -307,6 +307,16 @@ def test_r1_downlink_needs_27_8_kb_s_from_the_packed_lengths():
     assert needed_bytes_s(uplink_streams(MOD, cfg, signed=True)) > needed_bytes_s(up)
 
 
+def test_the_mocap_pose_path_is_the_remedy_it_names_r1_fits_57600_baud():
+    """The refusal's second remedy: with the poses on the bridge's own link the
+    radio downlink carries the thrust state (33 B at 100 Hz) and a heartbeat."""
+    cfg = load_config("r1_step", {"sensors": {"pose_path": "mocap"}})
+    streams = downlink_streams(MOD, cfg)
+    assert [s.name for s in streams] == ["FL_VEHICLE_STATE", "HEARTBEAT"]
+    assert needed_bytes_s(streams) == pytest.approx(33 * 100 + 21)
+    assert refusal("vehicle's downlink", streams, 57600) is None
+
+
 def test_the_vehicle_refuses_r1_at_57600_baud_in_one_line(pty_pair, tmp_path):
     _, path = pty_pair
     p = run_cli(["-m", "vehicle_sil.cli", "run", "--config", "r1_step", "--link", f"serial:{path}:57600",

@@ -21,12 +21,12 @@ from tools.cli import (add_link_options, add_version, link_overrides, open_link,
 from tools.procnet import udp_peer_alive  # noqa: E402
 
 
-def _gcs(spec: str | None):
+def _gcs(spec: str | None, opt: str = "--gcs"):
     if spec is None:
         return None
     parts = spec.split(":")
     if len(parts) != 3 or parts[0] != "udpout" or not parts[2].isdigit() or not 0 < int(parts[2]) < 65536:
-        raise ConfigError(f"--gcs expects udpout:HOST:PORT, got '{spec}'")
+        raise ConfigError(f"{opt} expects udpout:HOST:PORT, got '{spec}'")
     return parts[1], int(parts[2])
 
 
@@ -50,6 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="lockstep (default): simulated time, waits for each answer; realtime: the wall clock")
     r.add_argument("--speed", type=float, help="lockstep: cap at this many times real time")
     r.add_argument("--gcs", help="ground-station endpoint, udpout:HOST:PORT (MAVProxy, QGroundControl)")
+    r.add_argument("--mocap", help="sensors.pose_path mocap: the ground's pose endpoint, udpout:HOST:PORT "
+                   "(this process plays the motion-capture system)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     r.add_argument("--stats", help="write run statistics (JSON) here")
     r.add_argument("--progress", action="store_true", help="print the simulated time every second")
@@ -84,13 +86,16 @@ def main(argv=None) -> int:
         raise ConfigError("vehicle-sil run: give the link to the ground as --link ENDPOINT "
                           "(udpin:HOST:PORT or serial:PATH:BAUD) or --port P, one of the two")
     spec = args.link if args.link is not None else f"udpin:{args.host}:{args.port}"
+    mocap = _gcs(args.mocap, "--mocap")
+    if cfg.sensors.pose_path == "mocap" and mocap is None:
+        raise ConfigError("sensors.pose_path is mocap: give the ground's pose endpoint, --mocap udpout:HOST:PORT")
     from vehicle_sil.node import VehicleNode
     link = open_link(spec, "--link" if args.link is not None else "--port", cfg, listen=True)
     try:
         node = VehicleNode(cfg, link, args.out, clock=args.clock, speed=args.speed, gcs=gcs,
                            progress=args.progress,
                            peer_alive=udp_peer_alive if link.kind == "udp" else None,   # serial: the watchdog
-                           supervised=args.supervised)
+                           supervised=args.supervised, mocap=mocap)
     except BaseException:
         link.close()
         raise
