@@ -22,7 +22,7 @@ from mavlink_dialect import frames
 from configs.schema import Config, shared_hash
 from mavlink_dialect.linebudget import Stream, frame_bytes, refusal
 from mavlink_dialect.tlog import TlogWriter
-from mavlink_dialect.transport import Peer, Transport
+from mavlink_dialect.transport import UDP_RCVBUF_BYTES, Peer, Transport
 from mavlink_dialect.wire import Receiver, enable_signing, load_key, strip_signature, validate
 from offboard.controller import GroundController
 from offboard.pose_source import MocapPoseSource, OdometryPoseSource, mocap_offset_us
@@ -129,7 +129,7 @@ class GroundNode:
         if pose_source is None:
             return                      # a replay: the recorded poses come through _on_message
         self.pose_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.pose_sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+        self.pose_sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF_BYTES)
         try:
             self.pose_sock.bind(pose_source)
         except OSError as e:

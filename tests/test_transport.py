@@ -170,6 +170,20 @@ def pty_pair():
         os.close(fd)
 
 
+def read_master(master: int, n: int, timeout_s: float = 5.0) -> bytes:
+    """Up to ``n`` bytes from a pty master: what the slave's writes put there
+    reaches the master through the kernel's flip buffer, not always by the
+    time write() returns, so one read may return part of it (seen)."""
+    import select
+    got = b""
+    while len(got) < n:
+        r, _, _ = select.select([master], [], [], timeout_s)
+        if not r:
+            break
+        got += os.read(master, n - len(got))
+    return got
+
+
 def test_serial_transport_writes_at_the_baud_rate_not_faster(pty_pair):
     master, path = pty_pair
     now = [0.0]
@@ -184,7 +198,7 @@ def test_serial_transport_writes_at_the_baud_rate_not_faster(pty_pair):
             now[0] = k / 16                                            # 60 bytes of line a step
             t.pump()
             assert t.bytes_out == min(total, 64 + 60 * k)
-        read = os.read(master, 65536)
+        read = read_master(master, t.bytes_out)
         assert read == b"".join(frames)[:t.bytes_out]
         t.drain_output(0.0)
         assert t.stats()["tx_dropped"] == 0
