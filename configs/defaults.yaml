@@ -151,6 +151,32 @@ planning:
 ideal:
   tau: null                   # 1/s, plant thrust lag rate (udot = -tau (u - u_cmd)); null = no lag (the paper's simulation)
 
+# The floor under both plants (vehicle_sil/floor.py): a landing-gear spring and damper,
+# friction, and the gear's levelling. Off by default: the shipped flights fly about
+# z = 0 (the paper's R1 frame), which a floor at 0 would be under.
+floor:
+  enabled: false              # true: the floor exists (a landed start needs it)
+  height: 0.0                 # m, world z (ENU, up) of the floor
+  gear_height: 0.05           # m, the centre of mass above the feet (a 650 g quadrotor's legs)
+  natural_freq_hz: 20.0       # Hz, the gear's vertical natural frequency: stiffness mass (2 pi f)^2 (10.3 kN/m at 0.65 kg), static sag 0.62 mm; RK4 at 500 Hz is stable to about 200 Hz
+  damping_ratio: 0.7          # the gear's damping ratio: damping 2 zeta mass 2 pi f (114 N s/m at 0.65 kg); 4.6 % overshoot, about the fastest settling
+  friction: 0.5               # Coulomb coefficient of the feet on the floor (rubber feet on a lab floor: 0.5 to 0.8)
+  stick_speed: 0.01           # m/s, regularisation of the friction at rest: below this it turns viscous
+  friction_rate_max: 200.0    # 1/s, cap on the friction's rate (the viscous grip at rest), so an impact's load cannot make it stiff for the step (0.4 of the 2 ms step)
+
+# The flight's life cycle on the vehicle (vehicle_sil/onboard.py, vehicle_sil/land_detector.py).
+# Read by both processes: the ground plans a take-off from where the vehicle rests.
+lifecycle:
+  start: air                  # air: hovering at trajectory.start, flying (today's flights) | landed: resting on the floor below trajectory.start's x, y at its yaw, disarmed, rotors stopped (needs floor.enabled)
+  idle_thrust: 3.0            # m/s^2, thrust while armed on the floor (0.31 g): at or above control.u_min, so the law's 1/u guard is not acting when it takes over (PX4's MPC_THR_MIN is 0.12 of full thrust)
+  spoolup_s: 1.0              # s, the rotors' smooth rise from stopped to idle at arming, and the thrust's fall to idle when landing on the floor (PX4's COM_SPOOLUP_TIME, 1 s)
+  disarm_preflight_s: 10.0    # s, armed on the floor without a take-off: disarm (PX4's COM_DISARM_PRFLT, 10 s)
+  disarm_land_s: 2.0          # s, landed: disarm after this (PX4's COM_DISARM_LAND, 2 s); null: never
+  land_trigger_s: 1.0         # s, all the landed conditions held this long: landed (PX4's LNDMC_TRIG_TIME, 1 s)
+  land_vz_max: 0.25           # m/s, most vertical speed of a landed vehicle (PX4's LNDMC_Z_VEL_MAX, 0.25)
+  land_rot_max_deg_s: 20.0    # deg/s, most angular rate per axis of a landed vehicle (PX4's LNDMC_ROT_MAX, 20)
+  land_low_thrust: 0.3        # fraction of the way from idle to hover thrust below which thrust is low (PX4's LNDMC_LOW_T_THR, 0.3)
+
 # The rotor plant (plant: rotors): a 650 g quadrotor like the paper's (thrust to weight ~5).
 vehicle:
   mass: 0.65                  # kg, paper (Hardware Setup: 650 g)

@@ -305,6 +305,36 @@ class Vehicle:
 
 
 @dataclass(frozen=True)
+class Floor:
+    """The floor and its landing-gear contact (vehicle_sil/floor.py)."""
+
+    enabled: bool = _f()
+    height: float = _f(rng=(-1e4, 1e4))
+    gear_height: float = _f(rng=(0.0, 10.0))
+    natural_freq_hz: float = _f(rng=(0.1, 1000.0))
+    damping_ratio: float = _f(rng=(0.0, 10.0))
+    friction: float = _f(rng=(0.0, 10.0))
+    stick_speed: float = _f(rng=(1e-6, 10.0))
+    friction_rate_max: float = _f(rng=(0.0, 1e5))
+
+
+@dataclass(frozen=True)
+class Lifecycle:
+    """The flight's life cycle: a landed start, arming, the land detector
+    (vehicle_sil/onboard.py, vehicle_sil/land_detector.py)."""
+
+    start: str = _f(choices=("air", "landed"))
+    idle_thrust: float = _f(rng=(0.0, 1000.0))
+    spoolup_s: float = _f(rng=(0.0, 60.0))
+    disarm_preflight_s: float = _f(rng=(0.0, 86400.0))
+    disarm_land_s: float | None = _f(rng=(0.0, 86400.0), nullable=True)
+    land_trigger_s: float = _f(rng=(0.0, 60.0))
+    land_vz_max: float = _f(rng=(0.0, 10.0))
+    land_rot_max_deg_s: float = _f(rng=(0.0, 3600.0))
+    land_low_thrust: float = _f(rng=(0.0, 1.0))
+
+
+@dataclass(frozen=True)
 class Fan:
     """One entry of ``wind.fans``: a fan's jet (vehicle_sil/wind.py, FanJet)."""
 
@@ -400,6 +430,8 @@ class Config:
     control: Control = _f()
     planning: Planning = _f()
     ideal: Ideal = _f()
+    floor: Floor = _f()
+    lifecycle: Lifecycle = _f()
     vehicle: Vehicle = _f()
     wind: Wind = _f()
     sensors: Sensors = _f()
@@ -687,7 +719,8 @@ def _value(f: dataclasses.Field, v: Any, key: str) -> Any:
 
 
 # Section types by their annotation (a string, under ``from __future__ import annotations``).
-_SECTION_CLASSES = {c.__name__: c for c in (Trajectory, LinkDir, Link, Control, Planning, Ideal, Vehicle,
+_SECTION_CLASSES = {c.__name__: c for c in (Trajectory, LinkDir, Link, Control, Planning, Ideal, Floor,
+                                             Lifecycle, Vehicle,
                                              Wind, Learner, L1, Sensors,
                                              VehicleProcess, Ground)}
 
@@ -726,10 +759,32 @@ def _cross_checks(cfg: Config) -> None:
         if f.profile != "cone" and f.lateral_decay is not None:
             raise ConfigError(f"config key '{key}' = {f.lateral_decay!r} applies to profile cone only "
                               f"(null for {f.profile})")
+    _floor_checks(cfg)
     v = cfg.vehicle
     t_max = 4 * v.thrust_coefficient * v.rotor_speed_max ** 2
     if cfg.plant == "rotors" and t_max <= v.mass * c.gravity:
         raise ConfigError(f"vehicle: rotors give {t_max:.1f} N at most, less than the weight {v.mass * c.gravity:.1f} N")
+
+
+def _floor_checks(cfg: Config) -> None:
+    """The floor and the life cycle against the rest: a landed start needs the
+    floor, an air start must not begin inside it, the contact must be stable at
+    the law's RK4 step, and idle thrust must be clear of the law's 1/u guard."""
+    fl, lc, c = cfg.floor, cfg.lifecycle, cfg.control
+    if lc.start == "landed" and not fl.enabled:
+        raise ConfigError("config key 'lifecycle.start' = 'landed' needs the floor: set floor.enabled: true")
+    if lc.idle_thrust < c.u_min or lc.idle_thrust >= c.gravity:
+        raise ConfigError(f"config key 'lifecycle.idle_thrust' = {lc.idle_thrust} must be at least "
+                          f"control.u_min = {c.u_min} (the law's 1/u guard) and below gravity {c.gravity}")
+    if not fl.enabled:
+        return
+    top = fl.height + fl.gear_height
+    z0 = cfg.trajectory.start[2]
+    if lc.start == "air" and z0 <= top:
+        raise ConfigError(f"config key 'trajectory.start' z = {z0} is not above the floor's top {top:g} "
+                          f"(floor.height + floor.gear_height): start higher, or set lifecycle.start: landed")
+    # the contact's stiffness against the law's step: vehicle_sil.dynamics.make_plant (configs may
+    # not import the vehicle's maths), the same one-line ConfigError
 
 
 # ----------------------------------------------------------------- paths ---

@@ -25,11 +25,20 @@ derivative functions take no time argument.
 
 Every flat state keeps ``p_w`` at indices 0..2, ``v_w`` at 3..5, ``q_wb`` at
 6..9 and ``omega_b`` at 10..12; :func:`rk4_step` renormalises indices 6..9.
+
+The floor (:mod:`vehicle_sil.floor`, ``floor.enabled``): a plant given one
+integrates with the floor's derivative (the plant's, plus the contact's
+accelerations) only in steps that start within reach of it, and that adds
+exactly nothing while the feet are above it: a vehicle above the floor flies
+bit for bit as without one. A plant may start landed: at rest on the floor,
+rotors stopped, no thrust.
 """
 from __future__ import annotations
 
 import math
 from typing import Callable, Sequence
+
+from vehicle_sil.floor import FloorParams, contact_accel, floor_params, rest_z, rk4_margin, with_contact
 
 Vec3 = tuple[float, float, float]
 
@@ -136,6 +145,21 @@ def ideal_derivative(x: Sequence[float], cmd: tuple, params: tuple) -> tuple:
             -tau * (u - u_cmd))
 
 
+def ideal_derivative_floor(x: Sequence[float], cmd: tuple, params: tuple) -> tuple:
+    """:func:`ideal_derivative` with the floor: ``params = (ideal params,
+    FloorParams)``; the contact's accelerations added where the feet touch
+    (:func:`vehicle_sil.floor.with_contact`)."""
+    return with_contact(ideal_derivative(x, cmd, params[0]), x, params[1])
+
+
+def _near_floor(x: Sequence[float], top: float, dt: float) -> bool:
+    """Whether a step of ``dt`` from ``x`` could reach the floor's top: every
+    RK4 stage is within ``dt (|v_z| + dt |a_z|)`` of ``x``'s height, inside
+    ``2 dt |v_z| + 0.1 m`` for any ``|a_z|`` below 25 km/s^2 at 2 ms."""
+    vz = x[5]
+    return x[2] - top < 0.1 + 2.0 * dt * (vz if vz > 0.0 else -vz)
+
+
 class _RigidBody:
     """What both plants share: the flat state ``_x`` (p_w, v_w, q_wb, omega_b
     first, plant-specific parts after), the last external force, and the
@@ -145,7 +169,7 @@ class _RigidBody:
     coefficient off by that fraction): the rotors make ``1 + thrust_error``
     times the commanded thrust, which the law does not know of."""
 
-    __slots__ = ("_x", "_inv_mass", "_f_ext_w", "_thrust_gain")
+    __slots__ = ("_x", "_inv_mass", "_f_ext_w", "_thrust_gain", "_floor", "_a_contact")
 
     # -- read-only state ------------------------------------------------
     @property
@@ -180,6 +204,12 @@ class _RigidBody:
         r = rotation_from_quat(*self._x[6:10])
         fx, fy, fz = self._f_ext_w
         im = self._inv_mass
+        ac = self._a_contact
+        if ac is not None:                 # the floor's push and friction, felt by the IMU
+            ax, ay, az = fx * im + ac[0], fy * im + ac[1], fz * im + ac[2]
+            return (r[0] * ax + r[3] * ay + r[6] * az,
+                    r[1] * ax + r[4] * ay + r[7] * az,
+                    r[2] * ax + r[5] * ay + r[8] * az + self.u)
         return ((r[0] * fx + r[3] * fy + r[6] * fz) * im,
                 (r[1] * fx + r[4] * fy + r[7] * fz) * im,
                 (r[2] * fx + r[5] * fy + r[8] * fz) * im + self.u)
@@ -187,6 +217,32 @@ class _RigidBody:
     def state_tuple(self) -> tuple:
         """The flat state the plant's derivative function takes."""
         return self._x
+
+    @property
+    def in_contact(self) -> bool:
+        """Whether the floor pushes on the feet now (a landing-gear contact
+        switch; always ``False`` without a floor)."""
+        return self._a_contact is not None
+
+    @property
+    def floor(self) -> FloorParams | None:
+        """The floor's constants, ``None`` without a floor."""
+        return self._floor
+
+    def _start_pose(self, p0_w, yaw0: float, gravity: float, floor, landed: bool) -> tuple:
+        """``p_w + v_w + q_wb + omega_b`` of the start: hovering at ``p0_w``,
+        or resting on the floor below it (``landed``)."""
+        self._floor = floor
+        px, py, pz = (float(c) for c in p0_w)
+        if landed:
+            if floor is None:
+                raise ValueError("a landed start needs a floor")
+            pz = rest_z(floor, gravity)
+        return (px, py, pz, 0.0, 0.0, 0.0) + quat_from_yaw(float(yaw0)) + (0.0, 0.0, 0.0)
+
+    def _sense_floor(self) -> None:
+        """The floor's accelerations at the state now (None: no contact)."""
+        self._a_contact = None if self._floor is None else contact_accel(self._floor, self._x)
 
 
 class IdealPlant(_RigidBody):
@@ -208,22 +264,29 @@ class IdealPlant(_RigidBody):
         omega = 0, u = gravity.
     yaw0 : float
         Start heading, rad: body x points at ``yaw0`` in the world xy plane.
+    floor : FloorParams or None
+        The floor (:func:`vehicle_sil.floor.floor_params`); None: none.
+    landed : bool
+        Start at rest on the floor below ``p0_w`` (its z is not used), u = 0.
     """
 
-    __slots__ = ("_params", "_lag", "_u_cmd", "_alpha_b")
+    __slots__ = ("_params", "_lag", "_u_cmd", "_alpha_b", "_fparams")
 
     def __init__(self, ideal, vehicle, gravity: float,
-                 p0_w: Sequence[float] = _ZERO3, yaw0: float = 0.0) -> None:
+                 p0_w: Sequence[float] = _ZERO3, yaw0: float = 0.0,
+                 floor: FloorParams | None = None, landed: bool = False) -> None:
         tau = ideal.tau
         self._lag = tau is not None
         self._params = (float(gravity), float(tau) if tau is not None else 0.0)
+        self._fparams = (self._params, floor)
         self._inv_mass = 1.0 / vehicle.mass
         self._thrust_gain = 1.0 + getattr(vehicle, "thrust_error", 0.0)
-        px, py, pz = (float(c) for c in p0_w)
-        self._x = (px, py, pz, 0.0, 0.0, 0.0) + quat_from_yaw(float(yaw0)) + (0.0, 0.0, 0.0, float(gravity))
+        u0 = 0.0 if landed else float(gravity)
+        self._x = self._start_pose(p0_w, yaw0, gravity, floor, landed) + (u0,)
         self._f_ext_w = _ZERO3
-        self._u_cmd = float(gravity)
+        self._u_cmd = u0
         self._alpha_b = _ZERO3
+        self._sense_floor()
 
     @property
     def params(self) -> tuple:
@@ -256,8 +319,14 @@ class IdealPlant(_RigidBody):
         x = self._x
         if not self._lag:
             x = x[:13] + (u_cmd,)
-        self._x = rk4_step(ideal_derivative, x,
-                           (u_cmd, ax, ay, az, fx * im, fy * im, fz * im), self._params, dt)
+        cmd = (u_cmd, ax, ay, az, fx * im, fy * im, fz * im)
+        fl = self._floor
+        if fl is not None and _near_floor(x, fl.top, dt):
+            self._x = rk4_step(ideal_derivative_floor, x, cmd, self._fparams, dt)
+            self._a_contact = contact_accel(fl, self._x)
+        else:
+            self._x = rk4_step(ideal_derivative, x, cmd, self._params, dt)
+            self._a_contact = None
         self._f_ext_w = (fx, fy, fz)
         self._u_cmd = u_cmd
         self._alpha_b = (ax, ay, az)
@@ -387,6 +456,12 @@ def rotor_derivative(x: Sequence[float], cmd: tuple, params: tuple) -> tuple:
             (c0 - w0) * itm, (c1 - w1) * itm, (c2 - w2) * itm, (c3 - w3) * itm)
 
 
+def rotor_derivative_floor(x: Sequence[float], cmd: tuple, params: tuple) -> tuple:
+    """:func:`rotor_derivative` with the floor: ``params = (rotor params,
+    FloorParams)`` (:func:`vehicle_sil.floor.with_contact`)."""
+    return with_contact(rotor_derivative(x, cmd, params[0]), x, params[1])
+
+
 class Mixer:
     """The onboard mixer: ``(u_cmd, alpha_b)`` to rotor thrust and speed commands.
 
@@ -500,13 +575,19 @@ class RotorPlant(_RigidBody):
         omega = 0, rotors at hover speed, u = gravity).
     yaw0 : float
         Start heading, rad: body x points at ``yaw0`` in the world xy plane.
+    floor : FloorParams or None
+        The floor (:func:`vehicle_sil.floor.floor_params`); None: none.
+    landed : bool
+        Start at rest on the floor below ``p0_w`` (its z is not used), rotors
+        stopped.
     """
 
     __slots__ = ("_params", "_mixer", "_k_f",
-                 "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_omega_mix")
+                 "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_omega_mix", "_fparams")
 
     def __init__(self, vehicle, gravity: float,
-                 p0_w: Sequence[float] = _ZERO3, yaw0: float = 0.0) -> None:
+                 p0_w: Sequence[float] = _ZERO3, yaw0: float = 0.0,
+                 floor: FloorParams | None = None, landed: bool = False) -> None:
         g = float(gravity)
         m = float(vehicle.mass)
         kf = float(vehicle.thrust_coefficient)
@@ -519,16 +600,16 @@ class RotorPlant(_RigidBody):
         self._inv_mass = 1.0 / m
         self._thrust_gain = 1.0 + getattr(vehicle, "thrust_error", 0.0)
         self._k_f = kf
-        f_h = self._mixer.M[0][0] * (m * g)           # = m g / 4, as the mixer computes it
+        f_h = 0.0 if landed else self._mixer.M[0][0] * (m * g)   # = m g / 4, as the mixer computes it
         self._f_cmd = (f_h,) * 4
         self._w_cmd = self._mixer.speeds(self._f_cmd)
-        px, py, pz = (float(c) for c in p0_w)
-        self._x = ((px, py, pz, 0.0, 0.0, 0.0) + quat_from_yaw(float(yaw0))
-                   + (0.0, 0.0, 0.0) + self._w_cmd)
+        self._fparams = (self._params, floor)
+        self._x = self._start_pose(p0_w, yaw0, g, floor, landed) + self._w_cmd
         self._f_ext_w = _ZERO3
         self._saturated = False
         self._achieved_u = 4.0 * f_h / m
         self._omega_mix = _ZERO3
+        self._sense_floor()
 
     @property
     def params(self) -> tuple:
@@ -571,8 +652,14 @@ class RotorPlant(_RigidBody):
         w_cmd = mixer.speeds(f)
         fx, fy, fz = float(f_ext_w[0]), float(f_ext_w[1]), float(f_ext_w[2])
         im = self._inv_mass
-        self._x = rk4_step(rotor_derivative, x, w_cmd + (fx * im, fy * im, fz * im),
-                           self._params, dt)
+        cmd = w_cmd + (fx * im, fy * im, fz * im)
+        fl = self._floor
+        if fl is not None and _near_floor(x, fl.top, dt):
+            self._x = rk4_step(rotor_derivative_floor, x, cmd, self._fparams, dt)
+            self._a_contact = contact_accel(fl, self._x)
+        else:
+            self._x = rk4_step(rotor_derivative, x, cmd, self._params, dt)
+            self._a_contact = None
         self._f_ext_w = (fx, fy, fz)
         self._f_cmd = f
         self._w_cmd = w_cmd
@@ -635,13 +722,34 @@ class RotorPlant(_RigidBody):
 
 # --------------------------------------------------------------- factory ---
 
+def plant_floor(cfg) -> FloorParams | None:
+    """The floor ``cfg.floor`` describes (None: ``floor.enabled`` false), its
+    contact checked against the law's RK4 step: a margin below 2
+    (:func:`vehicle_sil.floor.rk4_margin`) is a one-line ``ConfigError``."""
+    if not cfg.floor.enabled:
+        return None
+    F = floor_params(cfg.floor, cfg.vehicle, cfg.control.gravity)
+    margin = rk4_margin(F, 1.0 / cfg.control.law_rate_hz)
+    if margin < 2.0:
+        from configs.schema import ConfigError
+
+        raise ConfigError(f"config key 'floor.natural_freq_hz' = {cfg.floor.natural_freq_hz}: the contact is too "
+                          f"stiff for the law's step 1/{cfg.control.law_rate_hz:g} s (RK4 margin {margin:.2f}, "
+                          f"needs 2): lower it, or floor.friction_rate_max")
+    return F
+
+
 def make_plant(cfg):
     """The plant ``cfg.plant`` names (``'ideal'`` | ``'rotors'``), hovering at
-    ``cfg.trajectory.start`` = (x, y, z, yaw)."""
+    ``cfg.trajectory.start`` = (x, y, z, yaw), or with ``lifecycle.start:
+    landed`` resting on the floor below it, rotors stopped; with the floor of
+    ``cfg.floor`` (:func:`plant_floor`)."""
     x, y, z, yaw = cfg.trajectory.start
     g = cfg.control.gravity
+    floor = plant_floor(cfg)
+    landed = cfg.lifecycle.start == "landed"
     if cfg.plant == "ideal":
-        return IdealPlant(cfg.ideal, cfg.vehicle, g, (x, y, z), yaw)
+        return IdealPlant(cfg.ideal, cfg.vehicle, g, (x, y, z), yaw, floor, landed)
     if cfg.plant == "rotors":
-        return RotorPlant(cfg.vehicle, g, (x, y, z), yaw)
+        return RotorPlant(cfg.vehicle, g, (x, y, z), yaw, floor, landed)
     raise ValueError(f"unknown plant '{cfg.plant}' (ideal | rotors)")
