@@ -158,8 +158,8 @@ floor:
   enabled: false              # true: the floor exists (a landed start needs it)
   height: 0.0                 # m, world z (ENU, up) of the floor
   gear_height: 0.05           # m, the centre of mass above the feet (a 650 g quadrotor's legs)
-  natural_freq_hz: 20.0       # Hz, the gear's vertical natural frequency: stiffness mass (2 pi f)^2 (10.3 kN/m at 0.65 kg), static sag 0.62 mm; RK4 at 500 Hz is stable to about 200 Hz
-  damping_ratio: 0.7          # the gear's damping ratio: damping 2 zeta mass 2 pi f (114 N s/m at 0.65 kg); 4.6 % overshoot, about the fastest settling
+  natural_freq_hz: 20.0       # Hz, the gear's vertical natural frequency: stiffness mass (2 pi f)^2 (10.3 kN/m at 0.65 kg), static sag 0.62 mm; the contact's RK4 margin at 500 Hz is 3.4 (make_plant refuses below 2)
+  damping_ratio: 1.2          # the gear's damping ratio: damping 2 zeta mass 2 pi f (196 N s/m at 0.65 kg); overdamped so that a push-only contact does not bounce off (from 0.5 m: 0.7 hops 16 mm, 1.0 2.7 mm, 1.2 none)
   friction: 0.5               # Coulomb coefficient of the feet on the floor (rubber feet on a lab floor: 0.5 to 0.8)
   stick_speed: 0.01           # m/s, regularisation of the friction at rest: below this it turns viscous
   friction_rate_max: 200.0    # 1/s, cap on the friction's rate (the viscous grip at rest), so an impact's load cannot make it stiff for the step (0.4 of the 2 ms step)

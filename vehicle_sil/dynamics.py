@@ -220,9 +220,12 @@ class _RigidBody:
 
     @property
     def in_contact(self) -> bool:
-        """Whether the floor pushes on the feet now (a landing-gear contact
-        switch; always ``False`` without a floor)."""
-        return self._a_contact is not None
+        """Whether the feet touch the floor now (at or below its top: a
+        landing-gear contact switch; always ``False`` without a floor). The
+        floor may push nothing at that instant (a gear extending after an
+        impact, or a vehicle about to leave)."""
+        fl = self._floor
+        return fl is not None and self._x[2] < fl.top
 
     @property
     def floor(self) -> FloorParams | None:

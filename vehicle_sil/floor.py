@@ -11,12 +11,13 @@ The model, per unit mass (both plants work in accelerations):
   ``a_n = omega_n^2 pen - 2 zeta omega_n v_z``, and nothing when that is
   negative (the floor pushes, never pulls: a vehicle leaving it is not held).
   As forces: stiffness ``k = m omega_n^2`` and damping ``c = 2 zeta m omega_n``
-  (defaults: 20 Hz, zeta 0.7; the 0.65 kg vehicle gets k = 10.3 kN/m,
-  c = 114 N s/m). Why 20 Hz: a stiff strut (the static sag ``g / omega_n^2``
-  is 0.62 mm: it rests on the floor, not in it) that is still 10 times slower
-  than the RK4 stability limit at the 500 Hz step; zeta 0.7: a landing gear's
-  damping, about the fastest settling without overshoot worth the name (4.6 %),
-  so a drop hardly bounces.
+  (defaults: 20 Hz, zeta 1.2; the 0.65 kg vehicle gets k = 10.3 kN/m,
+  c = 196 N s/m). Why 20 Hz: a stiff strut (the static sag ``g / omega_n^2``
+  is 0.62 mm: it rests on the floor, not in it) whose modes are still 6 times
+  inside RK4's stability limit at the 500 Hz step. Why overdamped: a contact
+  that can only push leaves the floor on the rebound unless the damper
+  holds it; dropped from 0.5 m, zeta 0.7 hops 16 mm, 1.0 hops 2.7 mm, 1.2
+  stays down (stroke 9 mm, at rest 0.06 s after the impact).
 * **Tangential**: Coulomb friction ``mu a_n`` against the sliding velocity,
   regularised near rest as ``mu a_n v_t / (|v_t| + stick_speed)`` and its
   rate capped at ``friction_rate_max`` (1/s) so that the heavy loads of an
@@ -25,8 +26,9 @@ The model, per unit mass (both plants work in accelerations):
   grip of ``friction_rate_max``.
 * **Angular**: the feet are at the rotor arms' footprint ``d = L / sqrt(2)``,
   each a quarter of the strut. A tilt of the loaded gear then meets the
-  rotational stiffness ``k d^2`` and damping ``c d^2`` (roll, pitch: it is
-  levelled), and the yaw a damping ``c d^2`` (the feet's grip); as angular
+  rotational stiffness ``k d^2`` (roll, pitch: it is levelled) damped at the
+  gear's damping ratio (``2 zeta sqrt(k d^2 / J)`` over the inertia), and
+  the yaw a damping ``c d^2`` (the feet's grip); as angular
   accelerations, over the vehicle's inertia, and scaled by the load
   ``min(a_n / g, 1)`` so that they fade out with the contact and stay bounded
   in an impact. The normal force acts at the centre of mass (no tipping
@@ -74,8 +76,9 @@ def floor_params(floor, vehicle, gravity: float) -> FloorParams:
         top=float(floor.height) + float(floor.gear_height), w2=w2, c2=c2,
         mu=float(floor.friction), v_eps=float(floor.stick_speed),
         k_t_max=float(floor.friction_rate_max), inv_g=1.0 / gravity,
-        kth_x=k * d2 / jx, kth_y=k * d2 / jy, cth_x=c * d2 / jx, cth_y=c * d2 / jy,
-        cth_z=c * d2 / jz)
+        kth_x=k * d2 / jx, kth_y=k * d2 / jy,
+        cth_x=2.0 * floor.damping_ratio * math.sqrt(k * d2 / jx),
+        cth_y=2.0 * floor.damping_ratio * math.sqrt(k * d2 / jy), cth_z=c * d2 / jz)
 
 
 def rest_z(F: FloorParams, gravity: float) -> float:
@@ -167,6 +170,6 @@ def rk4_margin(F: FloorParams, dt: float) -> float:
     """The stability margin of the contact at the RK4 step ``dt`` (s): the
     least, over :func:`stiff_eigenvalues`, of RK4's reach along the
     eigenvalue's ray over ``|lambda| dt``. Above 1 the step is stable; the
-    defaults give about 4.2 at 500 Hz (the levelling of roll is the
-    stiffest)."""
+    defaults give 3.4 at 500 Hz (the yaw grip, -403 1/s, is the stiffest;
+    the vertical strut's -234 1/s has 5.9)."""
     return min(rk4_radius(lam) / (abs(lam) * dt) for lam in stiff_eigenvalues(F) if abs(lam) > 0.0)
