@@ -237,3 +237,21 @@ ground:
   vehicle_gone_s: 3.0         # s of wall time without a packet, after flying, before the ground decides the vehicle is gone, when its process cannot be seen (another host, real hardware); a vehicle seen gone ends the run at once
   peer_alive_backstop_s: 600.0  # s of wall time the ground waits on a vehicle seen alive but silent (paused, starved of CPU): only a guard against a hang
   disturbance_rate_hz: 20.0   # FL_DISTURBANCE rate (the law does not need it; 56 bytes at 100 Hz would be 5.6 kB/s of uplink)
+
+# The ground as the vehicle's face to a ground station (issue 13: offboard/px4_modes.py, commands.py,
+# setpoints.py, geofence.py, mission.py, params.py, geodesy.py). It presents PX4's identity, so these
+# mirror PX4 parameters where one exists (served under that name too: offboard/params.py).
+gcs:
+  origin: [47.397742, 8.545594, 488.0]  # lat deg, lon deg, alt m (AMSL) of the local frame's origin: PX4 SITL's default home (PX4_HOME_LAT/LON/ALT, Zurich), so maps show it where PX4 users expect
+  takeoff_alt_m: 1.5          # m above the origin a take-off without a height climbs to (PX4 MIS_TAKEOFF_ALT, default 2.5, lowered for a motion-capture room)
+  land_speed_m_s: 0.7         # m/s, descent speed of a commanded landing (PX4 MPC_LAND_SPEED default 0.7)
+  max_speed_m_s: 1.0          # m/s, peak speed of a commanded motion (take-off, setpoint, mission leg) unless a mission's DO_CHANGE_SPEED lowers it (PX4 MPC_XY_CRUISE; as trajectory waypoints.max_speed)
+  max_accel_m_s2: 1.0         # m/s^2, peak acceleration of a commanded motion (PX4 MPC_ACC_HOR; as trajectory waypoints.max_accel)
+  offboard_loss_timeout_s: 0.5  # s without a setpoint before offboard falls back to hold (PX4 COM_OF_LOSS_T default 0.5)
+  acceptance_radius_m: 0.1    # m, a mission waypoint is reached within this distance when its item gives none (param2 = 0); the issue's corners are checked to 0.1 m
+  mission_max_items: 500      # items an upload may hold; more is refused with MAV_MISSION_NO_SPACE
+  mission_retry_s: 0.25       # s before the next MISSION_REQUEST_INT of an item that has not come (PX4 MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT 250 ms)
+  mission_timeout_s: 5.0      # s without progress before an upload is abandoned, the old mission kept (PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT 5 s)
+  geofence:                   # a box in the local frame (m, world ENU); a setpoint or mission item outside it is refused (not clipped: offboard/geofence.py)
+    min: [-2.5, -2.5, 0.0]    # x, y, z: 0.25 m clear of the default fans' outlets (wind.fans at x = -2.75 from wind.centre), z from the floor
+    max: [2.5, 2.5, 3.0]      # x, y, z: 3 m, a lab's ceiling clearance

@@ -386,6 +386,49 @@ class Ground:
 
 
 @dataclass(frozen=True)
+class Geofence:
+    """A box in the local frame (world ENU, m): ``min`` below ``max`` on every
+    axis (checked on load); offboard/geofence.py refuses what lies outside."""
+
+    min: tuple[float, ...] = _f(n=3, rng=(-1e4, 1e4))
+    max: tuple[float, ...] = _f(n=3, rng=(-1e4, 1e4))
+
+    def __post_init__(self):
+        for i, axis in enumerate("xyz"):
+            if not self.min[i] < self.max[i]:
+                raise ConfigError(f"config key 'gcs.geofence.min' = {list(self.min)}: its {axis} "
+                                  f"({self.min[i]:g}) must be below gcs.geofence.max's ({self.max[i]:g})")
+
+
+@dataclass(frozen=True)
+class Gcs:
+    """The ground's face to a ground station (issue 13): PX4's identity,
+    commands, setpoints, missions, parameters (offboard/params.py serves the
+    tunable keys under FL_* and PX4 names)."""
+
+    origin: tuple[float, ...] = _f(n=3, rng=(-1e4, 1e5))
+    takeoff_alt_m: float = _f(rng=(0.1, 100.0))
+    land_speed_m_s: float = _f(rng=(0.05, 5.0))
+    max_speed_m_s: float = _f(rng=(0.01, 20.0))
+    max_accel_m_s2: float = _f(rng=(0.01, 20.0))
+    offboard_loss_timeout_s: float = _f(rng=(0.05, 60.0))
+    acceptance_radius_m: float = _f(rng=(0.01, 100.0))
+    mission_max_items: int = _f(rng=(1, 65535))
+    mission_retry_s: float = _f(rng=(0.01, 60.0))
+    mission_timeout_s: float = _f(rng=(0.1, 600.0))
+    geofence: Geofence = _f()
+
+    def __post_init__(self):
+        lat, lon, _ = self.origin
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            raise ConfigError(f"config key 'gcs.origin' = {list(self.origin)}: latitude must be in "
+                              f"[-90, 90] and longitude in [-180, 180] degrees")
+        if self.mission_retry_s >= self.mission_timeout_s:
+            raise ConfigError(f"config key 'gcs.mission_retry_s' = {self.mission_retry_s} must be below "
+                              f"gcs.mission_timeout_s = {self.mission_timeout_s}")
+
+
+@dataclass(frozen=True)
 class Config:
     duration: float | str = _f(rng=(0.01, 1e6), auto=True)     # s, or "auto": resolve_duration()
     settle_s: float = _f(rng=(0.0, 1e6))
@@ -407,6 +450,7 @@ class Config:
     l1: L1 = _f()
     vehicle_process: VehicleProcess = _f()
     ground: Ground = _f()
+    gcs: Gcs = _f()
 
 
 # ---------------------------------------------------------------- loading ---
@@ -689,7 +733,7 @@ def _value(f: dataclasses.Field, v: Any, key: str) -> Any:
 # Section types by their annotation (a string, under ``from __future__ import annotations``).
 _SECTION_CLASSES = {c.__name__: c for c in (Trajectory, LinkDir, Link, Control, Planning, Ideal, Vehicle,
                                              Wind, Learner, L1, Sensors,
-                                             VehicleProcess, Ground)}
+                                             VehicleProcess, Ground, Geofence, Gcs)}
 
 
 def _cross_checks(cfg: Config) -> None:
