@@ -43,7 +43,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Union
 
 from mavlink_dialect.frames import yaw_ned_to_enu
 from offboard import mav_common as mc
@@ -80,12 +79,12 @@ class Command:
 
     @classmethod
     def from_long(cls, command: int, p1: float, p2: float, p3: float, p4: float, p5: float, p6: float,
-                  p7: float) -> "Command":
+                  p7: float) -> Command:
         return cls(int(command), tuple(float(p) for p in (p1, p2, p3, p4, p5, p6, p7)))
 
     @classmethod
     def from_int(cls, command: int, frame: int, p1: float, p2: float, p3: float, p4: float, x: int, y: int,
-                 z: float) -> "Command":
+                 z: float) -> Command:
         return cls(int(command), tuple(float(p) for p in (p1, p2, p3, p4, x, y, z)), int(frame))
 
 
@@ -112,7 +111,7 @@ class Limits:
     z_max_w: float                 # gcs.geofence.max[2]
 
     @classmethod
-    def from_config(cls, gcs) -> "Limits":
+    def from_config(cls, gcs) -> Limits:
         return cls(gcs.takeoff_alt_m, gcs.origin[2], gcs.geofence.min[2], gcs.geofence.max[2])
 
 
@@ -174,7 +173,7 @@ class SetInterval:
     interval_us: float
 
 
-Action = Union[Arm, Disarm, SetMode, Takeoff, Land, StartMission, SendMessage, SetInterval]
+Action = Arm | Disarm | SetMode | Takeoff | Land | StartMission | SendMessage | SetInterval
 
 
 @dataclass(frozen=True)

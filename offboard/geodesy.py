@@ -16,8 +16,8 @@ heading in cdeg from north (NED only at this boundary, through
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import pymap3d
 
@@ -34,7 +34,7 @@ class Origin:
     alt_m: float
 
     @classmethod
-    def from_config(cls, gcs) -> "Origin":
+    def from_config(cls, gcs) -> Origin:
         return cls(*(float(v) for v in gcs.origin))
 
 
@@ -73,7 +73,7 @@ def global_position_int(p_w: Sequence[float], v_w: Sequence[float], yaw_w: float
     return Msg("GLOBAL_POSITION_INT", {
         "time_boot_ms": int(time_boot_ms) & 0xFFFFFFFF, "lat": _i32(lat * 1e7), "lon": _i32(lon * 1e7),
         "alt": _i32(alt * 1e3), "relative_alt": _i32((alt - home) * 1e3), "vx": _i16(vn * 100.0),
-        "vy": _i16(ve * 100.0), "vz": _i16(vd * 100.0), "hdg": int(round(hdg * 100.0)) % 36000})
+        "vy": _i16(ve * 100.0), "vz": _i16(vd * 100.0), "hdg": round(hdg * 100.0) % 36000})
 
 
 def home_position(p_home_w: Sequence[float], origin: Origin, yaw_w: float = 0.0) -> Msg:

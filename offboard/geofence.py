@@ -15,8 +15,8 @@ with :meth:`Geofence.contains` before flying it.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,7 @@ class Geofence:
     max_w: tuple[float, float, float]
 
     @classmethod
-    def from_config(cls, gcs) -> "Geofence":
+    def from_config(cls, gcs) -> Geofence:
         """From ``cfg.gcs`` (``gcs.geofence.min``, ``gcs.geofence.max``)."""
         return cls(tuple(gcs.geofence.min), tuple(gcs.geofence.max))
 

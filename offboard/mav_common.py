@@ -13,8 +13,9 @@ and a test reads it as plain data.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 # MAV_TYPE, MAV_AUTOPILOT, MAV_COMPONENT
 MAV_TYPE_QUADROTOR = 2
@@ -144,7 +145,6 @@ MAVLINK_MSG_ID_MISSION_CURRENT = 42
 MAVLINK_MSG_ID_AUTOPILOT_VERSION = 148
 MAVLINK_MSG_ID_HOME_POSITION = 242
 MAVLINK_MSG_ID_EXTENDED_SYS_STATE = 245
-MAVLINK_MSG_ID_PROTOCOL_VERSION = 300
 
 STATUSTEXT_LEN = 50  # STATUSTEXT.text is char[50]
 

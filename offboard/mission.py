@@ -75,7 +75,7 @@ class Item:
         x, y = self.x, self.y
         if not self.is_int:
             scale = 1e7 if self.frame in _GLOBAL_FLOAT | _GLOBAL_INT else 1e4
-            x, y = (int(round(v * scale)) if math.isfinite(v) else 0 for v in (x, y))
+            x, y = (round(v * scale) if math.isfinite(v) else 0 for v in (x, y))
         return {"seq": self.seq, "frame": self.frame, "command": self.command, "current": self.current,
                 "autocontinue": self.autocontinue, "param1": self.param1, "param2": self.param2,
                 "param3": self.param3, "param4": self.param4, "x": int(x), "y": int(y), "z": self.z,
@@ -121,7 +121,7 @@ class MissionLimits:
     timeout_s: float
 
     @classmethod
-    def from_config(cls, gcs) -> "MissionLimits":
+    def from_config(cls, gcs) -> MissionLimits:
         return cls(Origin.from_config(gcs), Geofence.from_config(gcs), gcs.max_speed_m_s,
                    gcs.acceptance_radius_m, gcs.mission_max_items, gcs.mission_retry_s, gcs.mission_timeout_s)
 
@@ -381,5 +381,13 @@ def item_from_fields(seq: int, frame: int, command: int, current: int, autoconti
                 bool(is_int))
 
 
-__all__ = ["Item", "Leg", "Mission", "MissionLimits", "MissionServer", "ItemError", "build_mission",
-           "item_from_fields"]
+__all__ = [
+    "Item",
+    "ItemError",
+    "Leg",
+    "Mission",
+    "MissionLimits",
+    "MissionServer",
+    "build_mission",
+    "item_from_fields",
+]

@@ -36,8 +36,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import struct
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from typing import Any
 
 from configs.schema import Config, ConfigError, Control, load_config, merge_overrides, to_dict
 from offboard import mav_common as mc

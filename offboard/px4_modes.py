@@ -33,6 +33,7 @@ component 1), ``custom_mode`` decoded as above when
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 
@@ -139,7 +140,7 @@ def parse_set_mode(param1: float, param2: float, param3: float) -> SetModeReques
             f = float(p)
         except (TypeError, ValueError):
             return f"set mode: {name} is not a number"
-        if not (f == f) or f < 0 or f > 255 or f != int(f):
+        if not math.isfinite(f) or f < 0 or f > 255 or f != int(f):
             return f"set mode: {name} = {f} is not a mode byte"
         vals.append(int(f))
     return SetModeRequest(bool(vals[0] & mc.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), vals[1], vals[2])

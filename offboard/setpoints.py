@@ -26,7 +26,7 @@ vz; 6-8 ax, ay, az; 9 FORCE_SET (afx.. are forces: refused); 10 ignore yaw;
 (a position with x but not y is refused, as PX4 cannot follow it either).
 The kind follows from what is used: position (velocity and acceleration, if
 given, fed forward), velocity (acceleration fed forward), or acceleration.
-MAVSDK's position setpoint is ``type_mask`` 0x0DF8: position and yaw.
+MAVSDK's position setpoint is ``type_mask`` 0x09F8: position and yaw.
 
 A used field that is NaN or absurd (beyond :data:`ABSURD`) is refused with
 its name; an ignored one is not read.
@@ -40,8 +40,8 @@ reported once so the node falls back to hold. Time is an argument.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from mavlink_dialect.frames import ned_to_enu, wrap_pi, yaw_enu_to_ned, yaw_ned_to_enu
 from offboard import mav_common as mc
