@@ -68,3 +68,40 @@ def test_two_processes_by_hand_behind_a_damaging_relay_fly_on(tmp_path):
     assert gt["frames_in"] > 100
     print("relay:", damage, "\nground framer:", gt["dropped_in"], "\nvehicle framer:",
           vs["transport"]["dropped_in"], "\nreplies", gs["counts"]["replies"], "of", vs["counters"]["poses_sent"])
+
+
+def test_the_relay_by_hand_prints_its_paths_relays_and_says_what_it_damaged():
+    """``python -m tools.ptyrelay``: what a user runs to put the damaging cable
+    between two processes started by hand (README, "Serial radio")."""
+    import os
+    import select
+    import signal
+    import tty
+    p = subprocess.Popen([PY, "-m", "tools.ptyrelay", "--flip", "0.01", "--seed", "1"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        line = p.stdout.readline()
+        a, b = line.split(": ", 1)[1].split(" (")[0].split(" <-> ")
+        fa = os.open(a, os.O_RDWR | os.O_NOCTTY)
+        fb = os.open(b, os.O_RDWR | os.O_NOCTTY)
+        tty.setraw(fa)
+        tty.setraw(fb)
+        os.write(fa, b"x" * 2000)
+        got = b""
+        while len(got) < 2000:
+            r, _, _ = select.select([fb], [], [], 10)
+            if not r:
+                break
+            got += os.read(fb, 4096)
+        os.close(fa)
+        os.close(fb)
+        flipped = sum(c != ord("x") for c in got)
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert len(got) == 2000 and flipped > 0
+    assert p.returncode == 130 and "Traceback" not in err, err
+    assert f"relayed 2000 + 0 bytes, flipped {flipped} + 0, dropped 0 + 0" in out, out

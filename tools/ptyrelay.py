@@ -114,3 +114,44 @@ class PtyRelay:
             except OSError:
                 pass
         self.masters, self.slaves = [], []
+
+
+def main(argv=None) -> int:
+    """``python -m tools.ptyrelay [--flip P] [--drop P] [--seed N]``: a damaging
+    serial cable for two processes started by hand (README, "Serial radio").
+    Prints the two paths, relays until Ctrl-C, then says what it did."""
+    import argparse
+    import threading
+
+    ap = argparse.ArgumentParser(prog="ptyrelay", description="Two pseudo-terminals relayed as a null-modem "
+                                 "cable, optionally damaging the bytes: for a vehicle-sil and an offboard "
+                                 "started by hand on serial:PATH:BAUD endpoints. Runs until Ctrl-C.")
+    ap.add_argument("--flip", type=float, default=0.0, help="probability that a byte gets one bit flipped")
+    ap.add_argument("--drop", type=float, default=0.0, help="probability that a byte is lost")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the damage")
+    args = ap.parse_args(argv)
+    for name in ("flip", "drop"):
+        v = getattr(args, name)
+        if not 0.0 <= v < 1.0:
+            ap.error(f"--{name} must be a probability in [0, 1), got {v}")
+    relay = PtyRelay(args.flip, args.drop, args.seed).start()
+    try:
+        print(f"ptyrelay: {relay.paths[0]} <-> {relay.paths[1]} (flip {args.flip:g}, drop {args.drop:g} "
+              f"per byte); Ctrl-C ends it", flush=True)
+        try:
+            threading.Event().wait()
+        except KeyboardInterrupt:
+            s = relay.stats()
+            print(f"ptyrelay: interrupted; relayed {s['bytes']['a_to_b']} + {s['bytes']['b_to_a']} bytes, "
+                  f"flipped {s['flipped']['a_to_b']} + {s['flipped']['b_to_a']}, "
+                  f"dropped {s['dropped']['a_to_b']} + {s['dropped']['b_to_a']} (first path to second + back)",
+                  flush=True)
+            return 130
+    finally:
+        relay.close()
+    return 0
+
+
+if __name__ == "__main__":
+    from tools.cli import run_main
+    run_main("ptyrelay", main)
