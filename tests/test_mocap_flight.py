@@ -46,9 +46,12 @@ def test_lockstep_r1_over_mocap_holds_the_line(lockstep_run):
     # the poses came from the bridge's system id, the radio carried none
     src = {m.get_srcSystem() for _, m in read_tlog(lockstep_run / "offboard.tlog") if m.get_type() == "ODOMETRY"}
     assert src == {md.MOCAP_SYSID}
-    # answers delivered at t + L_mocap + L_up = 6 + 10 ms: the first command at 16 ms
     v = json.loads((lockstep_run / "vehicle_stats.json").read_text())
     assert v["counters"]["snap_accepted"] >= 298
+    # each answer is delivered at t + L_mocap + L_up = 6 + 10 ms after its pose's time t
+    # (the downlink path: t + L_down + L_up = 20 ms), as the vehicle's log of the uplink says
+    lags = {t - m.time_usec for t, m in read_tlog(lockstep_run / "vehicle.tlog") if m.get_type() == "FL_SNAP_FF"}
+    assert lags == {16_000}, lags
 
 
 def test_lockstep_mocap_flight_replays_on_the_ground(lockstep_run):
