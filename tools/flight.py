@@ -122,12 +122,19 @@ def _stop_children(children: list[subprocess.Popen], backstop_s: float) -> None:
             p.wait()
 
 
+def _die_with_parent() -> None:
+    """In a flight's child before exec: SIGKILL when the process that started it dies
+    (PR_SET_PDEATHSIG, Linux), however it died; a killed sweep leaves no flight behind."""
+    import ctypes
+    ctypes.CDLL(None).prctl(1, signal.SIGKILL, 0, 0, 0)
+
+
 def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], env: dict, show, backstop: float,
                   children: list[subprocess.Popen], plot: bool) -> dict:
     py = sys.executable
     wall0 = time.perf_counter()
     veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                           process_group=0)
+                           process_group=0, preexec_fn=_die_with_parent)
     children.append(veh)
     v_err: list[str] = []
     te = threading.Thread(target=_forward, args=(veh.stderr, show, sys.stderr, v_err), daemon=True)
@@ -155,7 +162,7 @@ def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], e
             f"udpout:127.0.0.1:{port}", "--out", str(out / "offboard.tlog"),
             "--stats", str(out / "offboard_stats.json")] + (["--timesync"] if clock == "realtime" else [])
     gnd = subprocess.Popen(gcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                           process_group=0)
+                           process_group=0, preexec_fn=_die_with_parent)
     children.append(gnd)
     g_err: list[str] = []
     tg = threading.Thread(target=_forward, args=(gnd.stderr, show, sys.stderr, g_err), daemon=True)
@@ -166,8 +173,9 @@ def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], e
     wall = time.perf_counter() - wall0
     if rv != 0 or rg != 0:
         lines = [l for l in v_err + g_err if l.startswith(("vehicle-sil:", "offboard:"))]
-        raise FlyError(f"the flight failed (vehicle exit {rv}, ground exit {rg})"
-                       + (f": {lines[-1]}" if lines else ""))
+        e = FlyError(f"the flight failed (vehicle exit {rv}, ground exit {rg})" + (f": {lines[-1]}" if lines else ""))
+        e.stderr_tail = (v_err + g_err)[-12:]
+        raise e
     return finish_run(out, cfg, clock, wall, plot=plot)
 
 
@@ -210,7 +218,8 @@ def finish_run(out: Path, cfg, clock: str, wall_s: float, plot: bool = True) -> 
                 "inputs": inputs, "vehicle": vstats, "ground": gstats},
         "provenance": {"commit": commit(), **versions()},
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "summary.json.tmp").write_text(json.dumps(summary, indent=2))
+    os.replace(out / "summary.json.tmp", out / "summary.json")   # atomic: complete means complete
     if plot:
         plot_flight(out, out / "flight.png", title=f"{out.name}: {clock}, seed {cfg.seed}", cfg=cfg,
                     vlog=vlog, figs=figures)
