@@ -26,6 +26,7 @@ from configs.schema import (ConfigError, load_config, merge_overrides, resolve_p
 from tools import experiments as ex  # noqa: E402
 from tools import experiments_r3 as r3  # noqa: E402
 from tools import logtools  # noqa: E402
+from tools import sweep  # noqa: E402
 from tools.cli import add_link_options, add_version, link_overrides, parse_set, run_main  # noqa: E402
 from tools.flight import FlyError, default_out, fly, prepare_out, print_summary, with_duration  # noqa: E402
 
@@ -161,6 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     tp.add_argument("--dt", type=float, default=0.01, help="s, sampling step of the plot (default 0.01)")
     logtools.add_commands(sub)                       # log dump, plot, link-trace
+    sweep.add_commands(sub)                          # sweep, sweep plot
     return ap
 
 
@@ -228,6 +230,8 @@ def main(argv=None) -> int:
     if args.cmd == "scenarios":
         print_scenarios()
         return 0
+    if args.cmd == "sweep":
+        return sweep.run_command(args)
     if args.cmd in ("log", "plot", "link-trace"):
         return logtools.run_command(args, prog="quadfl")
     return 2
