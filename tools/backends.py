@@ -211,7 +211,9 @@ class LocalPool:
 
         if not tasks:
             return
-        ex = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=mp.get_context("spawn"),
+        # fork: the workers start with the driver's imports, and no resource-tracker process (spawn's)
+        # outlives a killed driver; the driver has no thread of its own when it forks (tools/progress.py)
+        ex = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=mp.get_context("fork"),
                                  initializer=_pool_worker_init)
         try:
             futs = {ex.submit(run_chain, pts, root, inputs, timeout_s, False, True): pts for pts, inputs in tasks}

@@ -6,14 +6,14 @@ runs' ``SIM_TRUTH``."""
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from configs.schema import load_config, merge_overrides
-from tools.flight import fly
+from tools.flight import fly  # noqa: F401 - the experiments' one flight, as tests and benchmarks use it
 from tools.report import load_truth, side_step_metrics, step_metrics
+from tools.sweep import experiment_point, run_experiment
 
 # the paper's colours (Fig. 2: cascaded blue, reduced orange, FL green)
 COLOURS = {"so3": "tab:blue", "reduced": "tab:orange", "fl": "tab:green"}
@@ -21,18 +21,15 @@ R1_CONTROLLERS = ("so3", "reduced", "fl")
 R2_CONFIGS = (("fl-nodelay", None), ("fl-tau5", 5.0), ("fl-tau10", 10.0), ("fl-tau20", 20.0))
 
 
-def _progress(i: int, n: int, name: str) -> None:
-    print(f"[{i}/{n}] flying {name} ...", file=sys.stderr, flush=True)
-
-
 # ------------------------------------------------------------------- R1 ---
 
-def run_r1(out: Path, overrides: dict, clock: str = "lockstep") -> dict:
+def run_r1(out: Path, overrides: dict, clock: str = "lockstep", backend=None) -> dict:
+    chains = [[experiment_point("r1", "r1_step", ctl, {"controller": ctl},
+                                merge_overrides(overrides, {"controller": ctl}), clock)] for ctl in R1_CONTROLLERS]
+    run_experiment(out, "r1", {"overrides": overrides, "clock": clock}, chains, backend)
     rows = {}
-    for i, ctl in enumerate(R1_CONTROLLERS, 1):
-        _progress(i, len(R1_CONTROLLERS), ctl)
-        over = merge_overrides(overrides, {"controller": ctl})
-        s = fly("r1_step", out / ctl, clock, over, quiet=True)
+    for ctl in R1_CONTROLLERS:
+        s = json.loads((out / ctl / "summary.json").read_text())
         cfg = load_config(out / ctl / "config.yaml")
         st = step_metrics(load_truth(out / ctl / "vehicle.tlog"), cfg.trajectory.start,
                           cfg.trajectory.target, cfg.trajectory.at)
@@ -108,16 +105,20 @@ def plot_r1(out: Path, png: Path, summary: dict) -> None:
 # ------------------------------------------------------------------- R2 ---
 
 def run_r2(out: Path, plants: list[str], overrides: dict, plant_tau: float,
-           clock: str = "lockstep") -> dict:
+           clock: str = "lockstep", backend=None) -> dict:
     jobs = [(p, name, tau_u) for p in plants for name, tau_u in R2_CONFIGS]
-    res: dict = {}
-    for i, (plant, name, tau_u) in enumerate(jobs, 1):
-        _progress(i, len(jobs), f"{plant}/{name}")
+    chains = []
+    for plant, name, tau_u in jobs:
         over = merge_overrides(overrides, {"plant": plant, "control": {"tau_u": tau_u}})
         if plant == "ideal":
             over = merge_overrides(over, {"ideal": {"tau": plant_tau}})
+        chains.append([experiment_point("r2", "r2_side_steps", f"{plant}/{name}", {"plant": plant, "config": name},
+                                        over, clock)])
+    run_experiment(out, "r2", {"plants": plants, "overrides": overrides, "plant_tau": plant_tau, "clock": clock},
+                   chains, backend)
+    res: dict = {}
+    for plant, name, tau_u in jobs:
         run = out / plant / name
-        fly("r2_side_steps", run, clock, over, quiet=True)
         cfg = load_config(run / "config.yaml")
         m = side_step_metrics(load_truth(run / "vehicle.tlog"), cfg.trajectory)
         res.setdefault(plant, {})[name] = {"tau_u": tau_u, **m}
@@ -195,20 +196,25 @@ SWEEP_LOSS = (0.0, 0.1, 0.3, 0.5)
 
 
 def run_link_sweep(out: Path, overrides: dict, latencies=SWEEP_LATENCY_MS, losses=SWEEP_LOSS,
-                   clock: str = "lockstep") -> dict:
+                   clock: str = "lockstep", backend=None) -> dict:
     """Two flights over a grid of one-way latency (both directions) and loss
     (both directions): the R1 step, and a hover in the steady fan wind with the
     L1 estimate compensating (``wind_hover``). A cell breaks down when the
     failsafe trips, the vehicle ends more than 0.1 m from its target, or (the
     step) leaves the line by more than 0.1 m."""
     jobs = [(sc, lat, loss) for sc in ("r1_step", "wind_hover") for lat in latencies for loss in losses]
-    cells = []
-    for i, (sc, lat, loss) in enumerate(jobs, 1):
-        name = f"{sc}/lat{lat:g}ms-loss{round(loss * 100)}"
-        _progress(i, len(jobs), name)
+    chains = []
+    for sc, lat, loss in jobs:
         over = merge_overrides(overrides, {"link": {"uplink_latency_ms": lat, "downlink_latency_ms": lat,
                                            "uplink": {"loss": loss}, "downlink": {"loss": loss}}})
-        s = fly(sc, out / name, clock, over, quiet=True)
+        chains.append([experiment_point("link-sweep", sc, f"{sc}/lat{lat:g}ms-loss{round(loss * 100)}",
+                                        {"scenario": sc, "latency_ms": lat, "loss": loss}, over, clock)])
+    run_experiment(out, "link-sweep", {"overrides": overrides, "latencies": list(latencies),
+                                       "losses": list(losses), "clock": clock}, chains, backend)
+    cells = []
+    for sc, lat, loss in jobs:
+        name = f"{sc}/lat{lat:g}ms-loss{round(loss * 100)}"
+        s = json.loads((out / name / "summary.json").read_text())
         f = s["figures"]
         v = s["run"]["vehicle"]
         failsafe = v["counters"].get("failsafe_entries", v["counters"]["mode_changes"] - 1) > 0

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from configs.schema import load_config, merge_overrides
-from tools.flight import fly
 from tools.report import disturbance_series, load_truth, moving_error, segment_errors, yaw_window
+from tools.sweep import experiment_point, run_experiment
 
 WEAVE_STRATEGIES = ("fl", "fl+l1", "pd+issgpr", "fl+issgpr")
 YAW_STRATEGIES = ("fl", "fl+l1", "fl+issgpr-nodyn", "fl+issgpr")
@@ -56,35 +56,51 @@ def yaw_metrics(run: Path) -> dict:
 
 # ---------------------------------------------------------- experiment ---
 
-def run_r3(kind: str, out: Path, strategies, seeds, trials: int, overrides: dict,
-           clock: str = "lockstep", progress: bool = True) -> dict:
-    scenario = SCENARIOS[kind]
+def r3_chains(kind: str, rel: str, strategies, seeds, trials: int, overrides: dict, clock: str = "lockstep",
+              name: str | None = None, values: dict | None = None) -> list:
+    """One chain per seed and strategy: its trials in order, into
+    ``REL/seed<S>/<strategy>/trial<k>/``. Trial ``k`` starts from the model
+    trial ``k - 1`` saved in its own folder (trial 1 from an empty one), so a
+    resumed chain starts from the last complete trial's model."""
+    chains = []
+    for seed in seeds:
+        for strat in strategies:
+            folder = f"{rel}/seed{seed}/{strat}" if rel else f"seed{seed}/{strat}"
+            chain = []
+            for k in range(1, trials + 1):
+                over = merge_overrides(overrides, {"strategy": strat, "seed": seed * 1000 + k})
+                paths = {"learner.state_out": f"{folder}/trial{k}/model.npz"}
+                if k > 1:
+                    paths["learner.state_in"] = f"{folder}/trial{k - 1}/model.npz"
+                else:
+                    over = merge_overrides(over, {"learner": {"state_in": None}})
+                chain.append(experiment_point(name or f"r3-{kind}", SCENARIOS[kind], f"{folder}/trial{k}",
+                                              {**(values or {}), "kind": kind, "seed": seed, "strategy": strat,
+                                               "trial": k}, over, clock, paths))
+            chains.append(chain)
+    return chains
+
+
+def collect_r3(kind: str, out: Path, strategies, seeds, trials: int, overrides: dict, clock: str) -> dict:
+    """The summary of R3 flights already in ``out`` (``r3_chains``' folders)."""
     metric = weave_metrics if kind == "weave" else yaw_metrics
     res: dict = {}
-    n = len(seeds) * len(strategies) * trials
-    i = 0
     for seed in seeds:
         for strat in strategies:
             folder = out / f"seed{seed}" / strat
-            folder.mkdir(parents=True, exist_ok=True)
-            model = (folder / "model.npz").resolve()
-            if model.exists():
-                model.unlink()                   # trial 1 starts from an empty model
-            rows = []
-            for k in range(1, trials + 1):
-                i += 1
-                if progress:
-                    _say(f"[{i}/{n}] r3-{kind}: seed {seed}, {strat}, trial {k}")
-                over = merge_overrides(overrides, {"strategy": strat, "seed": seed * 1000 + k,
-                                          "learner": {"state_in": str(model), "state_out": str(model)}})
-                run = folder / f"trial{k}"
-                fly(scenario, run, clock, over, quiet=True)
-                rows.append(metric(run))
-            res.setdefault(f"seed{seed}", {})[strat] = rows
+            res.setdefault(f"seed{seed}", {})[strat] = [metric(folder / f"trial{k}") for k in range(1, trials + 1)]
     summary = summarize_r3(kind, res, trials)
     summary["config"] = {"seeds": list(seeds), "trials": trials, "overrides": overrides, "clock": clock}
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary
+
+
+def run_r3(kind: str, out: Path, strategies, seeds, trials: int, overrides: dict,
+           clock: str = "lockstep", progress: bool = True, backend=None) -> dict:
+    chains = r3_chains(kind, "", strategies, seeds, trials, overrides, clock)
+    run_experiment(out, f"r3-{kind}", {"strategies": list(strategies), "seeds": list(seeds), "trials": trials,
+                                       "overrides": overrides, "clock": clock}, chains, backend, progress=progress)
+    return collect_r3(kind, out, strategies, seeds, trials, overrides, clock)
 
 
 def _key(kind):
@@ -279,26 +295,39 @@ def _plot_r3(out: Path, summary: dict) -> list[Path]:
 # ---------------------------------------------------------------- sweep ---
 
 def run_sweep(out: Path, what: str, values, seeds, trials: int, overrides: dict,
-              clock: str = "lockstep") -> dict:
+              clock: str = "lockstep", backend=None) -> dict:
     """Both ratios (weave error, yaw speed: 1 - fl+issgpr / fl+l1, converged,
     each strategy's figure the mean over ``seeds``) against turbulence
     intensity or the L1 bandwidth. The learner does not depend on the L1
-    bandwidth: an ``l1`` sweep flies ``fl+issgpr`` once per seed and kind."""
+    bandwidth: an ``l1`` sweep flies ``fl+issgpr`` once per seed and kind.
+    Every value's chains fly in one run of the engine."""
     seeds = [seeds] if isinstance(seeds, int) else list(seeds)
-    rows = []
-    ml_once: dict = {}
+    plan = []                                    # (value, kind, strategies, overrides)
+    ml_once: set = set()
     for v in values:
         over = (merge_overrides(overrides, {"wind": {"turbulence": v}}) if what == "turbulence"
                 else merge_overrides(overrides, {"l1": {"omega_c": v}}))
-        row: dict = {"value": v}
         for kind in ("weave", "yaw"):
-            _say(f"r3-sweep {what} = {v:g}: {kind}")
             strategies = ("fl+l1",) if what == "l1" and kind in ml_once else ("fl+l1", "fl+issgpr")
-            s = run_r3(kind, out / f"{what}-{v:g}" / kind, strategies, seeds, trials, over, clock,
-                       progress=False)
+            ml_once.add(kind)
+            plan.append((v, kind, strategies, over))
+    chains = [c for v, kind, strategies, over in plan
+              for c in r3_chains(kind, f"{what}-{v:g}/{kind}", strategies, seeds, trials, over, clock,
+                                 name="r3-sweep", values={what: v})]
+    _say(f"r3-sweep {what}: {len(values)} values, {sum(len(c) for c in chains)} flights")
+    run_experiment(out, "r3-sweep", {"what": what, "values": list(values), "seeds": seeds, "trials": trials,
+                                     "overrides": overrides, "clock": clock}, chains, backend)
+    rows = []
+    ml_first: dict = {}
+    for v in values:
+        row: dict = {"value": v}
+        for pv, kind, strategies, over in plan:
+            if pv != v:
+                continue
+            s = collect_r3(kind, out / f"{what}-{v:g}" / kind, strategies, seeds, trials, over, clock)
             conv = {st: [s["per_seed"][f"seed{sd}"]["score"][st] for sd in seeds] for st in strategies}
             if what == "l1":                     # the learner's figures of the first value serve them all
-                conv["fl+issgpr"] = ml_once.setdefault(kind, conv.get("fl+issgpr"))
+                conv["fl+issgpr"] = ml_first.setdefault(kind, conv.get("fl+issgpr"))
             l1, ml = float(np.mean(conv["fl+l1"])), float(np.mean(conv["fl+issgpr"]))
             row[kind] = {"fl+l1": l1, "fl+issgpr": ml, "reduction_vs_l1": 1.0 - ml / l1,
                          "per_seed": {f"seed{sd}": {"fl+l1": a, "fl+issgpr": b, "reduction_vs_l1": 1.0 - b / a}

@@ -25,6 +25,7 @@ class Progress:
         self.bar = None
         if self.stream.isatty():
             from tqdm import tqdm
+            tqdm.monitor_interval = 0            # no monitor thread: the local pool forks after this
             self.bar = tqdm(total=total, initial=skipped, desc=label, unit="flight", file=self.stream,
                             dynamic_ncols=True, leave=True)
             self._postfix()

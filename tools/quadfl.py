@@ -29,6 +29,7 @@ from tools import logtools  # noqa: E402
 from tools import sweep  # noqa: E402
 from tools.cli import add_link_options, add_version, link_overrides, parse_set, run_main  # noqa: E402
 from tools.flight import FlyError, default_out, fly, prepare_out, print_summary, with_duration  # noqa: E402
+from tools.backends import add_backend_options, make_backend  # noqa: E402
 
 DESCRIPTION = ("quadfl: feedback-linearizing quadrotor control flown over a real MAVLink link. "
                "'quadfl fly SCENARIO' starts the two processes (vehicle-sil run and offboard run) on free "
@@ -66,11 +67,11 @@ def _r3(args, out: Path, over: dict) -> int:
         except ValueError:
             raise ConfigError(f"--values expects numbers separated by commas, got '{args.values}'") from None
         out.mkdir(parents=True, exist_ok=True)
-        r3.print_sweep(r3.run_sweep(out, args.what, values, seeds, args.trials, over, args.clock), out)
+        r3.print_sweep(r3.run_sweep(out, args.what, values, seeds, args.trials, over, args.clock, args.backend), out)
         return 0
     kind = "weave" if args.name == "r3-weave" else "yaw"
     strategies = r3.WEAVE_STRATEGIES if kind == "weave" else r3.YAW_STRATEGIES
-    s = r3.run_r3(kind, out, strategies, seeds, args.trials, over, args.clock)
+    s = r3.run_r3(kind, out, strategies, seeds, args.trials, over, args.clock, backend=args.backend)
     r3.plot_r3(out, s)
     r3.print_r3(s, out)
     return 0
@@ -143,6 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--what", choices=("turbulence", "l1"), default="turbulence",
                    help="r3-sweep: sweep turbulence intensity (0-30 %%) or the L1 bandwidth")
     e.add_argument("--values", help="r3-sweep: the values, comma-separated")
+    add_backend_options(e)                           # --workers, --backend, --address, --timeout
     d = sub.add_parser("demo", help="fly the paper's R1 step with the defaults and show the result")
     d.add_argument("--out", type=Path, help="run folder, new or empty (default: a new runs/demo-r1_step-<time>)")
     d.add_argument("--overwrite", action="store_true", help="empty the --out folder first if it holds a run")
@@ -192,14 +194,15 @@ def main(argv=None) -> int:
         over = parse_set(args.set)
         if args.seed is not None:
             over["seed"] = args.seed
-        if args.out is not None:
-            prepare_out(args.out, args.overwrite)
+        if args.out is not None and (args.overwrite or not (args.out / "sweep.json").is_file()):
+            prepare_out(args.out, args.overwrite)       # else: the same command again resumes it
+        args.backend = make_backend(args)
         out = args.out or default_out(args.name)
         if args.name == "r1":
             if args.plant is not None:
                 over["plant"] = args.plant
             load_config("r1_step", over)                 # validate before flying anything
-            ex.print_r1(ex.run_r1(out, over, args.clock), out)
+            ex.print_r1(ex.run_r1(out, over, args.clock, args.backend), out)
             return 0
         if args.name == "r2":
             plants = ["ideal", "rotors"] if args.plant in (None, "both") else [args.plant]
@@ -209,13 +212,13 @@ def main(argv=None) -> int:
             if not args.tau > 0:
                 raise ConfigError(f"--tau must be > 0, got {args.tau}")
             load_config("r2_side_steps", over)
-            ex.print_r2(ex.run_r2(out, plants, over, args.tau, args.clock), out)
+            ex.print_r2(ex.run_r2(out, plants, over, args.tau, args.clock, args.backend), out)
             return 0
         if args.name in ("r3-weave", "r3-yaw", "r3-sweep"):
             return _r3(args, out, over)
         if args.name == "link-sweep":
             load_config("r1_step", over)
-            ex.print_link_sweep(ex.run_link_sweep(out, over, clock=args.clock), out)
+            ex.print_link_sweep(ex.run_link_sweep(out, over, clock=args.clock, backend=args.backend), out)
             return 0
         raise ConfigError(f"unknown experiment '{args.name}' (r1, r2, link-sweep, r3-weave, r3-yaw, r3-sweep)")
     if args.cmd == "demo":

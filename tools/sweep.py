@@ -107,9 +107,15 @@ def parse_values(key: str, raw: str) -> list:
             if not part.strip():
                 raise ConfigError(f"--grid {key}: an empty value in '{raw}'")
             try:
-                vals.append(yaml.safe_load(part))
+                v = yaml.safe_load(part)
             except yaml.YAMLError:
                 raise ConfigError(f"--grid {key}: cannot read value '{part}'") from None
+            if isinstance(v, str) and re.fullmatch(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+", v.strip()):
+                v = float(v)                     # YAML 1.1 reads 1e-3 as a string
+            if isinstance(v, (dict, list)):
+                raise ConfigError(f"--grid {key}: '{part}' is not a scalar; write the values as a YAML flow "
+                                  f"list: {key}=[...]")
+            vals.append(v)
     if not vals:
         raise ConfigError(f"--grid {key}: no values")
     if len({json.dumps(v, sort_keys=True) for v in vals}) != len(vals):
@@ -440,3 +446,29 @@ def run_command(args) -> int:
         print(f"quadfl: {line}", file=sys.stderr)
         return 1
     return 0
+
+
+# ---------------------------------------------------------- experiments ---
+
+def experiment_point(name: str, scenario: str, folder: str, values: dict, overrides: dict, clock: str,
+                     paths: dict | None = None, plot: bool = True) -> Point:
+    """One flight of an experiment, into the folder its tables and figures read."""
+    pid = point_id({"experiment": name, "scenario": hashlib.sha256(scenario_text(scenario).encode()).hexdigest(),
+                    "folder": folder, "overrides": overrides, "paths": paths or {}, "clock": clock})
+    return Point(pid, scenario, folder, values, overrides, dict(paths or {}), clock, plot)
+
+
+def run_experiment(out: Path, name: str, arguments: dict, chains: list[list[Point]], backend=None,
+                   timeout_s: float | None = None, progress: bool = True) -> list[dict]:
+    """Fly an experiment's chains with the engine (resumable, ``results.csv``);
+    a failed flight ends the experiment in one line (its table needs them all)
+    once the others have flown."""
+    from tools.backends import LocalPool
+    from tools.flight import FlyError
+    defn = {"kind": f"experiment {name}", **arguments,
+            "points": [p.id for c in chains for p in c]}
+    rows = run(out, defn, chains, backend or LocalPool(1), timeout_s=timeout_s, label=name, progress=progress)
+    line = failed_line(rows)
+    if line:
+        raise FlyError(f"{name}: {line}; the same command again re-flies them")
+    return rows
