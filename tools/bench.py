@@ -663,14 +663,54 @@ def bench_learner(quick: bool) -> dict:
     return {"ground_per_pose_us": g, "speed": v}
 
 
+def bench_sweep(flights: int = 24, workers=(1, 2, 4), ray: bool = True) -> dict:
+    """7. Sweep throughput: flights per minute of a ``flights``-flight sweep of
+    the R1 step (lockstep, its full 7 s; the seeds make the points) with the
+    local pool at each of ``workers`` and with a local Ray of ``os.cpu_count()``
+    CPUs (two per flight), each into a fresh folder, from the first flight
+    submitted to the table written (a local Ray's start is timed apart)."""
+    from tools.backends import LocalPool, RayBackend
+    from tools.sweep import definition, expand, run as run_sweep
+
+    defn = definition("r1_step", {"link.uplink_latency_ms": [10]}, list(range(1, flights + 1)), {})
+    res = {"cores": os.cpu_count(), "flights": flights, "per_minute": {}}
+    print(f"\n7. sweep throughput: {flights} flights of the R1 step (7 s each, lockstep), {os.cpu_count()} cores")
+    backends = [(f"local, {w} worker(s)", lambda w=w: LocalPool(w)) for w in workers]
+    if ray:
+        backends.append(("ray (local)", lambda: RayBackend(None)))
+    for name, make in backends:
+        t0 = time.perf_counter()
+        be = make()
+        start_s = time.perf_counter() - t0
+        with tempfile.TemporaryDirectory() as d:
+            t0 = time.perf_counter()
+            rows = run_sweep(Path(d) / "s", defn, expand(defn), be, progress=False)
+            wall = time.perf_counter() - t0
+        getattr(be, "close", lambda: None)()
+        ok = sum(r["status"] == "ok" for r in rows)
+        fpm = ok / wall * 60
+        res["per_minute"][name] = {"flights_per_min": fpm, "wall_s": wall, "ok": ok, "start_s": start_s}
+        print(f"   {name:<22} {fpm:6.1f} flights/min ({ok} of {flights} in {wall:.0f} s"
+              + (f"; Ray's start {start_s:.0f} s not counted" if name.startswith("ray") else "") + ")", flush=True)
+    return res
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sweep", action="store_true",
+                    help="7. only the sweep throughput: flights per minute of a 24-flight R1 sweep with 1, 2 and 4 "
+                         "local workers and a local Ray (minutes)")
     ap.add_argument("--quick", action="store_true", help="10 s flights, fewer and shorter repeats")
     ap.add_argument("--json", type=Path, metavar="FILE", help="also write the figures as JSON here")
     ap.add_argument("--reject", action="store_true",
                     help="6. also measure how many hostile packets per second each process rejects while "
                          "holding its loop rate (tools/bench_reject.py, about 90 s)")
     args = ap.parse_args(argv)
+    if args.sweep:
+        fig = {"machine": machine_info(), "sweep": bench_sweep()}
+        if args.json:
+            args.json.write_text(json.dumps(fig, indent=2))
+        return 0
     fig = run(args.quick)
     print_report(fig)
     fig["learner"] = bench_learner(args.quick)
