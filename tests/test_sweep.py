@@ -137,8 +137,8 @@ def test_a_killed_driver_resumes_with_every_point_exactly_once(tmp_path):
     drv.wait()
     for pid in tree:                               # each dies with its parent (PR_SET_PDEATHSIG)
         assert wait_gone(pid), f"{cmdline(pid)} outlived its killed driver"
-    before = {r["id"]: r["status"] for r in table(out)}
-    done_before = [i for i, s in before.items() if s == "ok"]
+    ids = [q["id"] for q in json.loads((out / "sweep.json").read_text())["points"]]
+    done_before = [i for i in ids if (out / "runs" / i / "summary.json").is_file()]
     assert 2 <= len(done_before) < 6
     mtimes = {i: (out / "runs" / i / "summary.json").stat().st_mtime_ns for i in done_before}
     p = quadfl(*args)

@@ -65,8 +65,10 @@ def _raise_stopped(signum, frame):
 
 
 def _pool_worker_init() -> None:
-    # Ctrl-C at the terminal reaches the driver, which stops the workers itself
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Ctrl-C at the terminal reaches the driver too, which stops the workers itself. A handler,
+    # not SIG_IGN: an ignored SIGINT would be inherited by the flight's processes, which then
+    # could not be stopped by the SIGINT that closes their logs
+    signal.signal(signal.SIGINT, lambda signum, frame: None)
     signal.signal(signal.SIGTERM, _raise_stopped)
     die_with_parent(signal.SIGTERM)
     if os.getppid() == 1:                # the driver died before the line above
