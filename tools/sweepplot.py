@@ -72,7 +72,7 @@ def plot_sweep(folder: Path, x: str, y: str, hue: str | None = None, png: Path |
     n = max(len(v) for pts in data.values() for _, v in pts)
     ax.set_xlabel(x)
     ax.set_ylabel(y)
-    ax.set_title(f"{Path(folder).name}: {y} against {x} (line: mean over {n} seed(s); band: min to max)")
+    ax.set_title(f"{Path(folder).name}: {y}\nline: the mean over {n} seed(s); band: min to max", fontsize=10)
     ax.grid(alpha=0.3)
     if hue:
         ax.legend()
