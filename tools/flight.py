@@ -152,13 +152,32 @@ def _stop_children(children: list[subprocess.Popen], backstop_s: float) -> None:
             p.wait()
 
 
+_prctl = None
+
+
+def _die_with_parent() -> None:
+    """In a flight's child before exec: SIGKILL when the process that started it dies
+    (PR_SET_PDEATHSIG, Linux), however it died; a killed sweep leaves no flight behind.
+    The function is looked up in the parent (:func:`_arm_death_signal`): the child of
+    a threaded process must not import between fork and exec (the import lock)."""
+    _prctl(1, signal.SIGKILL, 0, 0, 0)
+
+
+def _arm_death_signal():
+    global _prctl
+    if _prctl is None:
+        import ctypes
+        _prctl = ctypes.CDLL(None).prctl
+    return _die_with_parent
+
+
 def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], env: dict, show, backstop: float,
                   children: list[subprocess.Popen], plot: bool, glink: str | None = None,
                   mocap_port: int | None = None) -> dict:
     py = sys.executable
     wall0 = time.perf_counter()
     veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                           process_group=0)
+                           process_group=0, preexec_fn=_arm_death_signal())
     children.append(veh)
     v_err: list[str] = []
     te = threading.Thread(target=_forward, args=(veh.stderr, show, sys.stderr, v_err), daemon=True)
@@ -190,7 +209,7 @@ def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], e
             "--stats", str(out / "offboard_stats.json")] + (["--timesync"] if clock == "realtime" else []) \
         + ([] if mocap_port is None else ["--pose-source", f"udpin:127.0.0.1:{mocap_port}"])
     gnd = subprocess.Popen(gcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                           process_group=0)
+                           process_group=0, preexec_fn=_arm_death_signal())
     children.append(gnd)
     g_err: list[str] = []
     tg = threading.Thread(target=_forward, args=(gnd.stderr, show, sys.stderr, g_err), daemon=True)
@@ -201,8 +220,9 @@ def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], e
     wall = time.perf_counter() - wall0
     if rv != 0 or rg != 0:
         lines = [l for l in v_err + g_err if l.startswith(("vehicle-sil:", "offboard:"))]
-        raise FlyError(f"the flight failed (vehicle exit {rv}, ground exit {rg})"
-                       + (f": {lines[-1]}" if lines else ""))
+        e = FlyError(f"the flight failed (vehicle exit {rv}, ground exit {rg})" + (f": {lines[-1]}" if lines else ""))
+        e.stderr_tail = (v_err + g_err)[-12:]
+        raise e
     return finish_run(out, cfg, clock, wall, plot=plot)
 
 
@@ -245,7 +265,8 @@ def finish_run(out: Path, cfg, clock: str, wall_s: float, plot: bool = True) -> 
                 "inputs": inputs, "vehicle": vstats, "ground": gstats},
         "provenance": {"commit": commit(), **versions()},
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "summary.json.tmp").write_text(json.dumps(summary, indent=2))
+    os.replace(out / "summary.json.tmp", out / "summary.json")   # atomic: complete means complete
     if plot:
         plot_flight(out, out / "flight.png", title=f"{out.name}: {clock}, seed {cfg.seed}", cfg=cfg,
                     vlog=vlog, figs=figures)
