@@ -130,3 +130,26 @@ def test_udp_peer_alive_sees_a_socket_close():
     s.close()
     assert udp_peer_alive(addr) is False
     assert udp_peer_alive(("192.0.2.1", addr[1])) is None      # another host: cannot be seen
+
+
+def test_a_zero_uplink_latency_does_not_wait_for_an_answer_to_a_pose_not_yet_sent(tmp_path, capsys):
+    """L_up = 0 with L_down > 0 (and on the mocap path): the answer fell due in
+    the tick its pose left, and lockstep waited for it before sending the pose,
+    until the backstop (600 s; found by a sweep). With the backstop cut to 3 s a
+    hang shows as a watchdog trip. The answer acts one tick after the pose
+    reached the ground, as with both latencies 0."""
+    for name, over, lag_us in (("downlink", {}, 10_000 + 2_000),
+                               ("mocap", {"sensors": {"pose_path": "mocap"}}, 6_000 + 2_000)):
+        out = tmp_path / name
+        fly("r1_step", out, overrides={**over, "duration": 1.0, "link": {"uplink_latency_ms": 0.0},
+                                       "vehicle_process": {"peer_alive_backstop_s": 3.0}}, quiet=True, plot=False)
+        import json
+        v = json.loads((out / "vehicle_stats.json").read_text())
+        assert v["counters"]["watchdog_trips"] == 0, v["counters"]
+        lags = {t - m.time_usec for t, m in read_tlog(out / "vehicle.tlog") if m.get_type() == "FL_SNAP_FF"}
+        assert lags == {lag_us}, (name, lags)
+    # one second ends before R1's step: the summary says so (it was an internal error)
+    from tools.flight import print_summary
+    capsys.readouterr()
+    print_summary(out, json.loads((out / "summary.json").read_text()))
+    assert "step response: none, the flight ended before the step" in capsys.readouterr().out

@@ -322,10 +322,13 @@ def print_summary(out: Path, s: dict) -> None:
           f"{f['flown_s']:.2f} s simulated at {r['speed_sim_per_wall'] or 0:.1f}x real time")
     if "step" in f:
         sp = f["step"]
-        print(f"  step response: overshoot {sp.get('overshoot_m', 0):.3f} m "
-              f"({sp.get('overshoot_pct', 0):.1f} %), "
-              f"rise (10-90 %) {_s(sp.get('rise_s'))}, 95 % at {_s(sp.get('t95_s'))}, "
-              f"settled (2 %) at {_s(sp.get('settling_s'))} after the step")
+        if sp.get("overshoot_m", 0) is None:
+            print("  step response: none, the flight ended before the step")
+        else:
+            print(f"  step response: overshoot {sp.get('overshoot_m', 0):.3f} m "
+                  f"({sp.get('overshoot_pct', 0):.1f} %), "
+                  f"rise (10-90 %) {_s(sp.get('rise_s'))}, 95 % at {_s(sp.get('t95_s'))}, "
+                  f"settled (2 %) at {_s(sp.get('settling_s'))} after the step")
         print(f"  straight line: max cross-track {_ms(sp.get('max_cross_track_m', 0))}, "
               f"max vertical {_ms(sp.get('max_vertical_dev_m', 0))}")
         print(f"  at the end: position error {_ms(sp['final_position_error_m'])}, "

@@ -163,7 +163,9 @@ def step_metrics(tr: Truth, start, target, at: float) -> dict:
     if L > 0:
         _, cross, vert = line_coordinates(tr.p_w, p0, p1)
         after = tr.t >= at
-        resp = step_response(tr.t[after], tr.p_w[after], p0, p1, at)
+        # a flight that ended before its step (quadfl fly r1_step --duration 1) has no response
+        resp = (step_response(tr.t[after], tr.p_w[after], p0, p1, at) if after.any() else
+                dict.fromkeys(("overshoot_m", "overshoot_pct", "rise_s", "t95_s", "settling_s")))
         out.update({
             "max_cross_track_m": float(np.max(np.abs(cross))),
             "max_vertical_dev_m": float(np.max(np.abs(vert))),

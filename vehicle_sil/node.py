@@ -239,7 +239,7 @@ class VehicleNode:
             if len(self.release) > 4 * self.release_keep:
                 cut = t_us - self.release_keep * self.tick_us * self.pose_div
                 self.release = {k: v for k, v in self.release.items() if k >= cut}
-            self.awaiting.append([t_us, sched.answer_due_us(t_us, self.uplink.min_latency_us), False])
+            self.awaiting.append([t_us, sched.answer_due_us(t_us, self._answer_lag_us()), False])
 
     def _mocap_tick(self, t_us: int) -> None:
         """Send the motion-capture samples due now; in lockstep, before a downlink
@@ -624,7 +624,18 @@ class VehicleNode:
             if len(self.release) > 4 * self.release_keep:
                 cut = t_us - self.release_keep * self.tick_us * self.pose_div
                 self.release = {k: v for k, v in self.release.items() if k >= cut}
-            self.awaiting.append([t_us, t_r + self.uplink.min_latency_us, False])
+            self.awaiting.append([t_us, t_r + self._answer_lag_us(), False])
+
+    def _answer_lag_us(self) -> int:
+        """Lockstep: the answer to a pose that reaches the ground at ``t_r`` is
+        waited for at ``t_r + L_up``, but no sooner than the next tick: a pose
+        leaves in step 3 of its tick, after that tick's wait (step 1), so an
+        answer due at ``t_r`` itself (``L_up = 0``) was waited for before its
+        pose had been sent, and the flight hung until the backstop. For ``L_up
+        >= 0`` below a tick the first tick at or after the deadline was already
+        the next one: only ``L_up = 0`` changes (its answer acts a tick later,
+        as with both latencies 0)."""
+        return max(self.uplink.min_latency_us, self.tick_us)
 
     def _send_due(self, t_us: int) -> None:
         peer = self.peer_addr
