@@ -75,9 +75,10 @@ def test_four_lockstep_flights_at_once_fly_as_they_fly_alone(tmp_path):
     flights = [("r1_step", 1, None), ("r1_step", 2, "offboard.cli"), ("hover", 3, "vehicle_sil.cli"),
                ("r1_step", 4, None)]
     alone = {}
+    alone_link = {}
     for sc, seed, _ in flights:
         out = tmp_path / f"alone-{sc}-{seed}"
-        fly(sc, out, overrides={**TINY, "seed": seed}, quiet=True, plot=False)
+        alone_link[(sc, seed)] = fly(sc, out, overrides={**TINY, "seed": seed}, quiet=True, plot=False)["figures"]["link"]
         alone[(sc, seed)] = _truth(out)
     burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
     results: dict = {}
@@ -119,6 +120,9 @@ def test_four_lockstep_flights_at_once_fly_as_they_fly_alone(tmp_path):
         together = _truth(tmp_path / f"together-{sc}-{seed}")
         assert len(together) == 1500
         assert together == alone[(sc, seed)], f"{sc} seed {seed} flew differently when starved"
+        # and the link's counts too (a sweep's table): the answers to the last poses, which
+        # arrive after the end, are waited for, not counted as the wall clock had it
+        assert s["figures"]["link"] == alone_link[(sc, seed)], f"{sc} seed {seed}"
 
 
 def test_udp_peer_alive_sees_a_socket_close():

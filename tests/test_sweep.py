@@ -18,7 +18,6 @@ from tools.sweep import definition, expand, parse_grid, parse_seeds, parse_value
 
 PY = sys.executable
 REPO = Path(__file__).resolve().parents[1]
-# uplink latency 0 in lockstep waits out the 600 s backstop (a vehicle_sil matter): the grids avoid it
 SHORT = ["--set", "duration=1.5", "--set", "trajectory.at=0.5", "--set", "link.downlink_latency_ms=5"]
 
 
@@ -180,11 +179,7 @@ def wait_gone(pid: int, guard_s: float = 60.0) -> bool:
         os.close(fd)
 
 
-FIGURES_EXCLUDED = {"wall_s", "host", "commit", "python", "error", "stderr_tail",
-                    # measured: 180 or 182 from run to run, serial runs included: the vehicle counts the
-                    # ground's answers still on their way when the flight ends (wall-clock dependent);
-                    # SIM_TRUTH and every other figure are identical
-                    "link.uplink.sent"}
+FIGURES_EXCLUDED = {"wall_s", "host", "commit", "python", "error", "stderr_tail"}
 
 
 def _figures(out: Path) -> list[dict]:

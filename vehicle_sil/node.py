@@ -532,8 +532,9 @@ class VehicleNode:
             self._alive, self._alive_at = self.peer_alive(self.peer_addr), now
         return self._alive
 
-    def _wait_answers(self, t_us: int) -> None:
-        """Lockstep: block until every answer due by ``t_us`` has arrived.
+    def _wait_answers(self, t_us: int, every: bool = False) -> None:
+        """Lockstep: block until every answer due by ``t_us`` has arrived
+        (``every``: every answer awaited, due or not: the end of the run).
 
         Time waits: a slow or paused ground changes nothing. The ground is
         declared lost (the watchdog: failsafe, and lockstep stops waiting) when
@@ -543,7 +544,7 @@ class VehicleNode:
         ``peer_alive_backstop_s``."""
         aw = self.awaiting
         vp = self.cfg.vehicle_process
-        while aw and aw[0][1] <= t_us:
+        while aw and (every or aw[0][1] <= t_us):
             if aw[0][2]:
                 aw.pop(0)
                 continue
@@ -742,6 +743,14 @@ class VehicleNode:
                     self.c.late_ticks += 1
                 self._drain(int((now - wall0) * 1e6))
             if k == n_ticks:
+                if lockstep and self.awaiting:
+                    # the answers to the last poses sent, due after the end, are still
+                    # waited for: what the ground sent is then counted whatever the wall
+                    # clock did (the uplink's 'sent' varied by a message or two under
+                    # load); a pose due to leave at the end itself never left
+                    rel = self.release
+                    self.awaiting[:] = [a for a in self.awaiting if rel.get(a[0], t_us) < t_us]
+                    self._wait_answers(t_us, every=True)
                 break
             # ---- 2. uplink deliveries
             if self.up_line.next_time() is not None and self.up_line.next_time() <= t_us:
