@@ -11,11 +11,12 @@ compensation: none            # the ground's acceleration error model f_e: none 
 disturbance_dynamics: true    # feed f_e_dot and f_e_ddot forward through s_ff (false: the paper's ablation, f_e_dot = f_e_ddot = 0)
 
 trajectory:
-  kind: hover                 # hover | step | side_steps | weave | yaw_in_place | waypoints | samples | circle | lemniscate | helix (each kind's keys: trajectory_kinds below)
+  kind: hover                 # hover | commanded | step | side_steps | weave | yaw_in_place | waypoints | samples | circle | lemniscate | helix (each kind's keys: trajectory_kinds below)
   start: [0.0, 0.0, 0.0, 0.0] # x, y, z (m, world ENU), yaw (rad): the vehicle starts hovering here
 
 trajectory_kinds:             # each kind's own keys and their defaults; a scenario writes them flat under trajectory:, and a key its kind does not have is an error
   hover: {}                   # hold start
+  commanded: {}               # the reference comes from a ground station (offboard run --gcs): at rest at start (on the floor, landed start) until commanded
   step:                       # a step from start to target (the paper's Fig. 2): discontinuous by design
     target: [0.0, 0.0, 0.0, 0.0] # x, y, z (m), yaw (rad)
     at: 1.0                   # s, when the step happens
@@ -283,6 +284,7 @@ gcs:
   acceptance_radius_m: 0.1    # m, a mission waypoint is reached within this distance when its item gives none (param2 = 0); the issue's corners are checked to 0.1 m
   mission_max_items: 500      # items an upload may hold; more is refused with MAV_MISSION_NO_SPACE
   mission_retry_s: 0.25       # s before the next MISSION_REQUEST_INT of an item that has not come (PX4 MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT 250 ms)
+  signing_key_file: null      # MAVLink 2 signing key of the ground-station link (64 hex digits, or a passphrase, as link.signing_key_file and MAVProxy's 'signing setup'); set: only signed commands, setpoints, mission uploads and parameter changes are served, and what the ground sends the ground station is signed too
   mission_timeout_s: 5.0      # s without progress before an upload is abandoned, the old mission kept (PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT 5 s)
   geofence:                   # a box in the local frame (m, world ENU); a setpoint or mission item outside it is refused (not clipped: offboard/geofence.py)
     min: [-2.5, -2.5, 0.0]    # x, y, z: 0.25 m clear of the default fans' outlets (wind.fans at x = -2.75 from wind.centre), z from the floor

@@ -68,6 +68,12 @@ class HoverKeys:
 
 
 @dataclass(frozen=True)
+class CommandedKeys:
+    """The reference comes from a ground station (offboard/commanded.py, offboard/gcs.py):
+    at rest at ``start`` (on the floor with ``lifecycle.start: landed``) until commanded."""
+
+
+@dataclass(frozen=True)
 class StepKeys:
     target: tuple[float, ...] = _f(n=4, rng=(-1e4, 1e4))
     at: float = _f(rng=(0.0, 1e6))
@@ -201,6 +207,7 @@ TRAJECTORY_KINDS: dict[str, type] = {
     "helix": HelixKeys,
     "waypoints": WaypointsKeys,
     "samples": SamplesKeys,
+    "commanded": CommandedKeys,
 }
 
 
@@ -452,6 +459,7 @@ class Gcs:
     mission_max_items: int = _f(rng=(1, 65535))
     mission_retry_s: float = _f(rng=(0.01, 60.0))
     mission_timeout_s: float = _f(rng=(0.1, 600.0))
+    signing_key_file: str | None = _f(nullable=True, path=True)
     geofence: Geofence = _f()
 
     def __post_init__(self):

@@ -49,6 +49,7 @@ __all__ = [
     "MOCAP_COMPID",
     "MOCAP_SYSID",
     "MODULE_NAME",
+    "SIM_GCS_SYSID",
     "TRUTH_COMPID",
     "VEHICLE_COMPID",
     "VEHICLE_SYSID",
@@ -95,6 +96,9 @@ GROUND_IDS = ((GROUND_SYSID, GROUND_COMPID), (LEGACY_GROUND_SYSID, LEGACY_GROUND
 # the autopilot's own estimate) and not the ground; 197 is common.xml's
 # MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY, the nearest id for an external pose source.
 MOCAP_SYSID = 201   # not the ground's 200
+# the simulator's own ground-station stream (vehicle-sil run --gcs: the plant's truth), a
+# system of its own: the vehicle's id (1) is the ground's ground-station face's (offboard run --gcs)
+SIM_GCS_SYSID = 202
 MOCAP_COMPID = 197
 
 # Bump when the way the module is generated or compiled changes (mavgen

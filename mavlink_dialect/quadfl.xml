@@ -24,6 +24,18 @@
       <entry value="2" name="FL_MODE_FAILSAFE">
         <description>No valid command within the hold time: level attitude and a bounded descent from onboard sensing only.</description>
       </entry>
+      <entry value="3" name="FL_MODE_DISARMED">
+        <description>On the floor, rotors stopped (a landed start begins here; the life cycle needs floor.enabled).</description>
+      </entry>
+      <entry value="4" name="FL_MODE_ARMED">
+        <description>On the floor, rotors idling (after arming, or after a detected landing until the automatic disarm).</description>
+      </entry>
+      <entry value="5" name="FL_MODE_TAKEOFF">
+        <description>Taking off: the spool-up, then the law on the ground's take-off reference, until the ground sends FLY.</description>
+      </entry>
+      <entry value="6" name="FL_MODE_LAND">
+        <description>Landing: the ground's landing reference with the land detector; landed, the vehicle is ARMED again and disarms after lifecycle.disarm_land_s.</description>
+      </entry>
     </enum>
     <enum name="FL_ROLE">
       <description>Who sends an FL_HELLO.</description>
@@ -72,6 +84,21 @@
       <field type="float[4]" name="q_d">Desired attitude quaternion w, x, y, z rotating body FLU vectors into world ENU.</field>
       <field type="float[3]" name="omega_d" units="rad/s">Angular velocity feedforward, desired body frame FLU.</field>
       <field type="float" name="u_d" units="m/s/s">Collective thrust command as an acceleration along body z (thrust over mass).</field>
+    </message>
+    <message id="45006" name="FL_COMMAND">
+      <description>Ground to vehicle: a life-cycle command, the onboard mode asked for (ARMED: arm, DISARMED: disarm, TAKEOFF, LAND, FLY). Without a pose time of its own it travels with the ground's next answer to a pose: in lockstep it takes effect at the tick that answer is delivered, and the vehicle's log keeps it at that tick, so a replay reproduces it. Answered by FL_COMMAND_ACK (and a STATUSTEXT with the reason).</description>
+      <field type="uint64_t" name="time_usec" units="us">Vehicle time of the newest pose the ground had seen when it sent this (for logs; not used for validity).</field>
+      <field type="uint16_t" name="seq">The ground's command number, echoed in the answer.</field>
+      <field type="uint8_t" name="mode" enum="FL_MODE">The mode asked for.</field>
+      <field type="uint8_t" name="force">1: disarm even in the air (the rotors stop and it falls); 0 otherwise.</field>
+    </message>
+    <message id="45007" name="FL_COMMAND_ACK">
+      <description>Vehicle to ground: the answer to one FL_COMMAND, at the tick it took effect (the reason, when refused, follows as STATUSTEXT).</description>
+      <field type="uint64_t" name="time_usec" units="us">Vehicle time the command was delivered and decided.</field>
+      <field type="uint16_t" name="seq">The FL_COMMAND's seq.</field>
+      <field type="uint8_t" name="mode" enum="FL_MODE">The mode that was asked for.</field>
+      <field type="uint8_t" name="result" enum="MAV_RESULT">ACCEPTED, DENIED, or TEMPORARILY_REJECTED (still spooling up, link not healthy).</field>
+      <field type="uint8_t" name="mode_now" enum="FL_MODE">The onboard mode after the command.</field>
     </message>
     <message id="45004" name="SIM_TRUTH">
       <description>Simulator ground truth, written only to the vehicle's log under its own component id, never sent on the link.</description>

@@ -116,15 +116,16 @@ class Receiver:
         only), without a signing key: with one, pymavlink's ``decode`` would
         run its own signature check, the one that moves the timestamp first.
         ``ValueError`` if it has one.
-    peer_sysid : int
-        The only system id accepted.
+    peer_sysid : int or None
+        The only system id accepted (None: any; a ground-station link, where
+        the clients' ids vary and who may command is decided after decoding).
     key : bytes or None
         With a key and ``require_signed``, only correctly signed, fresh
         packets pass (``require_signed`` without a key: ``ValueError``).
     """
 
     mav: object
-    peer_sysid: int
+    peer_sysid: int | None
     key: bytes | None = None
     require_signed: bool = False
     rejects: Rejects = field(default_factory=Rejects)
@@ -186,7 +187,7 @@ class Receiver:
         if msg.get_type() == "UNKNOWN" or msg.get_type().startswith("UNKNOWN_"):
             r.unknown += 1
             return None
-        if msg.get_srcSystem() != self.peer_sysid:
+        if self.peer_sysid is not None and msg.get_srcSystem() != self.peer_sysid:
             r.foreign += 1
             return None
         if self.require_signed:

@@ -51,6 +51,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stats", help="write run statistics (JSON) here")
     r.add_argument("--timesync", action="store_true",
                    help="run TIMESYNC with the vehicle (realtime) and stamp the log with measured times on its clock")
+    r.add_argument("--gcs", metavar="ENDPOINT",
+                   help="the ground-station face: udpout:HOST:PORT (to a listening MAVSDK, MAVProxy or "
+                        "QGroundControl) or udpin:HOST:PORT (listen there); one PX4 quadrotor, the vehicle's "
+                        "system id (offboard/gcs.py)")
     r.add_argument("--pose-source", help="sensors.pose_path mocap: where the motion-capture bridge's ODOMETRY "
                    "comes in, udpin:HOST:PORT (offboard/README.md)")
     rp = sub.add_parser("replay", help="feed a recorded downlink into a fresh ground and compare its answers")
@@ -75,6 +79,10 @@ def main(argv=None) -> int:
     pose_source = _udpin(args.pose_source) if args.pose_source else None
     if cfg.sensors.pose_path == "mocap" and pose_source is None:
         raise ConfigError("sensors.pose_path is mocap: give the bridge's endpoint, --pose-source udpin:HOST:PORT")
+    gcs = None
+    if args.gcs:
+        from offboard.gcs import parse_gcs
+        gcs = parse_gcs(args.gcs)
     link = open_link(args.vehicle, "--vehicle", cfg, listen=False)
     try:
         addr = None
@@ -83,16 +91,17 @@ def main(argv=None) -> int:
             addr = (host, int(port))
         node = GroundNode(cfg, link, addr, args.out, timesync=args.timesync,
                           peer_alive=udp_peer_alive if link.kind == "udp" else None,   # serial: the timeouts
-                          pose_source=pose_source)
+                          pose_source=pose_source, gcs=gcs)
         return run_node(node, args.stats, "offboard")
     finally:
         link.close()
 
 
 def _user_errors() -> tuple[type, ...]:
+    from offboard.gcs import GcsError
     from offboard.node import GroundError
     from offboard.replay import ReplayError
-    return (GroundError, ReplayError)
+    return (GroundError, ReplayError, GcsError)
 
 
 def entry() -> None:

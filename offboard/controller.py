@@ -24,6 +24,7 @@ from offboard.cascade import attitude_target
 from offboard.disturbance import make_disturbance_model
 from offboard.feedforward import snap_ff
 from offboard.pose_source import Pose
+from offboard.commanded import Commanded
 from offboard.kinds import make_trajectory
 from offboard.trajectory import Reference
 
@@ -54,7 +55,10 @@ class GroundController:
         self.kv = np.array(c.kv)
         self.g = c.gravity
         self.cascaded = cfg.controller != "fl"
-        self.trajectory = make_trajectory(cfg.trajectory)
+        if cfg.trajectory.kind == "commanded":      # at the floor's rest height with a landed start
+            self.trajectory = Commanded.from_config(cfg.trajectory, cfg)
+        else:
+            self.trajectory = make_trajectory(cfg.trajectory)
         self.disturbance = make_disturbance_model(cfg)
         self.vehicle_state: dict[int, tuple[float, float, float]] = {}
         # the motion-capture path: states arrive after their poses (module docstring)

@@ -9,6 +9,7 @@ the same names.
 """
 from __future__ import annotations
 
+from offboard.commanded import Commanded
 from offboard.samples import Samples
 from offboard.shapes import Circle, Helix, Lemniscate
 from offboard.trajectory import Hover, SideSteps, Step, Weave, YawInPlace
@@ -25,6 +26,7 @@ KINDS = {
     "helix": Helix,
     "waypoints": Waypoints,
     "samples": Samples,
+    "commanded": Commanded,
 }
 
 

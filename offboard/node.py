@@ -53,7 +53,8 @@ def uplink_streams(mod, cfg: Config, signed: bool) -> list:
 
 class GroundNode:
     def __init__(self, cfg: Config, link: Transport, vehicle: tuple[str, int] | None, tlog_path: str,
-                 timesync: bool = False, peer_alive=None, pose_source: tuple[str, int] | None = None):
+                 timesync: bool = False, peer_alive=None, pose_source: tuple[str, int] | None = None,
+                 gcs=None):
         """``link``: the transport to the vehicle (mavlink_dialect/transport.py);
         ``vehicle``: its UDP address (host, port), None on a serial line;
         ``pose_source``: the motion-capture bridge's (host, port) to bind
@@ -115,6 +116,29 @@ class GroundNode:
         self.compute_s: list[float] = []
         self.done = False
         self.replayed = None          # a list while replaying a log (offboard/replay.py)
+        # the ground-station face (--gcs: offboard/gcs.py), the one system a ground station sees
+        self.gcs = None
+        if gcs is not None:
+            from offboard.commanded import Commanded
+            from offboard.gcs import GcsFace
+            traj = self.ctl.trajectory if isinstance(self.ctl.trajectory, Commanded) else None
+            self.gcs = GcsFace(cfg, gcs, traj, lambda msg: self._send(msg, self.last_t_us), self._note,
+                               reload_model=self._reload_model)
+
+    def _note(self, text: str) -> None:
+        """One line in this log (the log-only component) and on stderr: what the ground-station face did."""
+        note = self.mod.MAVLink_statustext_message(6, text.encode()[:50])
+        self._log(self.last_t_us, md.pack(note, self.mav_log))
+        self._say(text)
+
+    def _reload_model(self, cfg) -> None:
+        """A parameter change (offboard/params.py) that touches the disturbance model: rebuilt."""
+        from offboard.disturbance import make_disturbance_model
+        old = self.cfg
+        self.cfg = cfg
+        if (cfg.compensation, cfg.l1, cfg.disturbance_dynamics) != (old.compensation, old.l1,
+                                                                     old.disturbance_dynamics):
+            self.ctl.disturbance = make_disturbance_model(cfg)
 
     def _init_mocap(self, pose_source) -> None:
         """``sensors.pose_path: mocap``: poses come from a motion-capture bridge on
@@ -333,6 +357,8 @@ class GroundNode:
                 note = self.mod.MAVLink_statustext_message(4, f"rejected {rj.total()}: {kinds}"[:50].encode())
                 self._log(self.last_t_us, md.pack(note, self.mav_log))
             self.tlog.close()
+            if self.gcs is not None:
+                self.gcs.close()
             save = getattr(self.ctl.disturbance, "save", None)
             if save is not None and self.replayed is None:
                 path = save()
@@ -347,6 +373,8 @@ class GroundNode:
             wait = min(wait, 1.0)
         last_rx = time.monotonic()
         also = () if self.pose_sock is None else (self.pose_sock,)     # the bridge's socket (mocap)
+        if self.gcs is not None:
+            also = (*also, self.gcs.sock)
         while not self.done:
             self._timesync_tick()
             if not self.link.wait(wait, also):
@@ -360,6 +388,8 @@ class GroundNode:
                     print(f"offboard: no packet from the vehicle for {what}: it is gone", file=sys.stderr)
                     return
                 continue
+            if self.gcs is not None:
+                self.gcs.poll()
             msgs = self._recv()
             if msgs:
                 last_rx = time.monotonic()
@@ -379,6 +409,8 @@ class GroundNode:
         if typ == "FL_VEHICLE_STATE":
             t_log = int(msg.time_usec)
             self.ctl.on_vehicle_state(t_log, msg.u, msg.u_dot, msg.u_des)
+            if self.gcs is not None:
+                self.gcs.on_vehicle_state(msg.mode)
         elif typ == "ODOMETRY":
             t_log = int(msg.time_usec)
         self._log(t_log, msg.get_msgbuf())
@@ -388,12 +420,23 @@ class GroundNode:
             pose = self.poses.accept(msg)
             if pose is None:
                 return
+            gcs = self.gcs
+            if gcs is not None:
+                gcs.forward(msg)
+                gcs.before_pose(pose)       # commands due now replan the reference before it is sampled
             self._answer(pose)
+            if gcs is not None:
+                gcs.after_pose(pose)
         elif typ == "HEARTBEAT":
             if msg.system_status == self.mod.MAV_STATE_POWEROFF:
                 self.done = True
         elif typ == "STATUSTEXT":
             self.counts["statustext"] += 1
+            if self.gcs is not None:
+                self.gcs.forward(msg)
+        elif typ == "FL_COMMAND_ACK":
+            if self.gcs is not None:
+                self.gcs.on_command_ack(msg)
         elif typ == "FL_HELLO":
             # the flight is on: a later hello (a copy, or forged) changes nothing
             self.counts["hello_repeats"] += 1
@@ -460,7 +503,8 @@ class GroundNode:
                              "peer": None if self.peer is None else self.peer.describe()},
                "log_clock": "vehicle (TIMESYNC)" if self.ts_offset_ns is not None else "pose time",
                "timesync": ({"offset_ns": self.ts_offset_ns, "best_rtt_us": (None if self.ts_best_rtt_ns is None else self.ts_best_rtt_ns / 1e3),
-                             "samples": self.ts_samples} if self.timesync else None)}
+                             "samples": self.ts_samples} if self.timesync else None),
+               "gcs": None if self.gcs is None else self.gcs.stats()}
         if self.compute_s:
             c = np.asarray(self.compute_s) * 1e6
             out["per_pose_us"] = {"median": float(np.median(c)), "p99": float(np.percentile(c, 99))}

@@ -97,10 +97,10 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
             "--stats", str(out / "vehicle_stats.json")]
     if not quiet:
         vcmd.append("--progress")
+    if gcs is not None and speed is None and clock == "lockstep":
+        speed = 1.0                 # a person at a ground station: time as they know it
     if speed is not None:
         vcmd += ["--speed", str(speed)]
-    if gcs is not None:
-        vcmd += ["--gcs", gcs]
     mocap_port = None
     if cfg.sensors.pose_path == "mocap":
         # the ground's pose socket, named to both before either starts (a free port, closed
@@ -120,7 +120,7 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     children: list[subprocess.Popen] = []
     try:
         return _fly_children(cfg, cfg_path, out, clock, vcmd, env, show, backstop, children, plot, glink,
-                             mocap_port)
+                             mocap_port, gcs)
     except BaseException:
         stopping.set()
         _stop_children(children, backstop)
@@ -154,7 +154,7 @@ def _stop_children(children: list[subprocess.Popen], backstop_s: float) -> None:
 
 def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], env: dict, show, backstop: float,
                   children: list[subprocess.Popen], plot: bool, glink: str | None = None,
-                  mocap_port: int | None = None) -> dict:
+                  mocap_port: int | None = None, gcs: str | None = None) -> dict:
     py = sys.executable
     wall0 = time.perf_counter()
     veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
@@ -188,7 +188,8 @@ def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], e
     gcmd = [py, "-m", "offboard.cli", "run", "--config", str(cfg_path), "--vehicle",
             glink or f"udpout:127.0.0.1:{port}", "--out", str(out / "offboard.tlog"),
             "--stats", str(out / "offboard_stats.json")] + (["--timesync"] if clock == "realtime" else []) \
-        + ([] if mocap_port is None else ["--pose-source", f"udpin:127.0.0.1:{mocap_port}"])
+        + ([] if mocap_port is None else ["--pose-source", f"udpin:127.0.0.1:{mocap_port}"]) \
+        + ([] if gcs is None else ["--gcs", gcs])
     gnd = subprocess.Popen(gcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                            process_group=0)
     children.append(gnd)

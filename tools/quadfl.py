@@ -119,7 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--overwrite", action="store_true", help="empty the --out folder first if it holds a run")
     f.add_argument("--allow-infeasible", action="store_true",
                    help="fly a trajectory that breaks the flight envelope (quadfl traj check) anyway")
-    f.add_argument("--gcs", help="also stream to a ground station: udpout:HOST:PORT")
+    f.add_argument("--gcs", metavar="ENDPOINT",
+                   help="a ground station's endpoint, udpout:HOST:PORT or udpin:HOST:PORT: the ground presents "
+                        "the vehicle there as one PX4 quadrotor (MAVSDK, MAVProxy, QGroundControl); in lockstep "
+                        "the run is then paced at --speed 1 unless given")
     f.add_argument("--transport", choices=("udp", "serial"), default="udp",
                    help="the link between the two processes: udp (default) or serial (a relayed pseudo-terminal "
                         "pair, paced to --baud as a UART; the emulated link still applies on top)")
@@ -193,6 +196,9 @@ def main(argv=None) -> int:
             parse_endpoint(f"serial:/dev/null:{baud}", "--baud")
         except EndpointError as e:
             raise ConfigError(str(e)) from None
+        if args.gcs is not None:
+            from offboard.gcs import parse_gcs
+            parse_gcs(args.gcs)                         # a bad endpoint: one line, before anything flies
         out = args.out or default_out(args.scenario)
         s = fly(args.scenario, out, args.clock, over, speed=args.speed, gcs=args.gcs, quiet=args.quiet,
                 overwrite=args.overwrite, allow_infeasible=args.allow_infeasible,

@@ -51,7 +51,8 @@ from vehicle_sil.law import law_params
 from vehicle_sil import seeds
 from vehicle_sil.link import DelayLine
 from vehicle_sil.link_config import links_from_config
-from vehicle_sil.onboard import ACCEPTED, FAILSAFE, MODE_NAMES, STALE, TOO_OLD, FailsafeGains, Onboard
+from vehicle_sil.onboard import (ACCEPTED, FAILSAFE, MODE_NAMES, STALE, SYSTEM_STATE, TOO_OLD, FailsafeGains, Onboard,
+                                  is_armed, life_params)
 from vehicle_sil.mocap import MocapSchedule, mocap_odometry_fields
 from vehicle_sil.sensors import DifferencedVelocity, NoiseBlock, perturb_quaternion, perturb_rotation
 from vehicle_sil.wind import make_disturbance
@@ -77,6 +78,8 @@ class Counters:
     watchdog_trips: int = 0
     mode_changes: int = 0
     commands_unsupported: int = 0   # COMMAND_LONG / COMMAND_INT on the link, answered MAV_RESULT_UNSUPPORTED
+    commands: int = 0               # FL_COMMAND delivered (life cycle: arm, disarm, take-off, land, fly)
+    commands_refused: int = 0       # of those, refused (answered DENIED / TEMPORARILY_REJECTED)
     # saturation, per law period: *_entries counts the periods in which it began, *_ticks all periods in it
     thrust_limit_entries: int = 0   # the thrust command at a limit of the law (0 or control.u_max)
     thrust_limit_ticks: int = 0
@@ -104,7 +107,10 @@ class VehicleNode:
         self.mod = md.dialect()
         self.mav = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
         self.mav_truth = md.new_mavlink(md.VEHICLE_SYSID, md.TRUTH_COMPID)
-        self.mav_gcs = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
+        # the simulator's own ground-station stream (--gcs: the plant's truth) is a system of its own:
+        # the vehicle's system id belongs to the ground's ground-station face (offboard run --gcs),
+        # and two processes must never claim one system on one ground-station link
+        self.mav_gcs = md.new_mavlink(md.SIM_GCS_SYSID, md.VEHICLE_COMPID)
         key = load_key(cfg.link.signing_key_file) if cfg.link.signing_key_file else None
         # every link packet comes through this: framed per datagram, counted when refused,
         # and with a signing key only correctly signed, fresh packets pass
@@ -167,7 +173,8 @@ class VehicleNode:
         self.onboard = Onboard(
             self.P, int(vp.command_hold_s * 1e6),
             FailsafeGains(vp.failsafe_speed_gain, vp.failsafe_accel_max, vp.failsafe_descent_rate),
-            psi0, quat_from_yaw(psi0), ATTITUDE_LAWS.get(cfg.controller), c.k_theta, c.k_omega)
+            psi0, quat_from_yaw(psi0), ATTITUDE_LAWS.get(cfg.controller), c.k_theta, c.k_omega,
+            life=life_params(cfg))
         self.f_e = (0.0, 0.0, 0.0)
         self.u_sat = None
 
@@ -294,9 +301,11 @@ class VehicleNode:
     def _heartbeat(self):
         m = self.mod
         mode = self.onboard.mode
-        status = {m.FL_MODE_HOLD: m.MAV_STATE_STANDBY, m.FL_MODE_FLY: m.MAV_STATE_ACTIVE,
-                  m.FL_MODE_FAILSAFE: m.MAV_STATE_CRITICAL}[mode]
-        base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m.MAV_MODE_FLAG_SAFETY_ARMED | m.MAV_MODE_FLAG_GUIDED_ENABLED
+        # HOLD reads STANDBY (waiting for the ground's first command), as before the life cycle
+        status = m.MAV_STATE_STANDBY if mode == m.FL_MODE_HOLD else getattr(m, "MAV_STATE_" + SYSTEM_STATE[mode])
+        base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m.MAV_MODE_FLAG_GUIDED_ENABLED
+        if is_armed(mode):
+            base |= m.MAV_MODE_FLAG_SAFETY_ARMED
         return m.MAVLink_heartbeat_message(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_GENERIC, base,
                                            mode, status, 3)
 
@@ -393,8 +402,8 @@ class VehicleNode:
                 rj.unserved += 1           # a command for the other controller
                 return
             self._into_uplink(msg, t_now_us, msg.time_usec)
-        elif typ == "FL_DISTURBANCE" or typ == "HEARTBEAT":
-            self._into_uplink(msg, t_now_us, None)
+        elif typ == "FL_DISTURBANCE" or typ == "HEARTBEAT" or typ == "FL_COMMAND":
+            self._into_uplink(msg, t_now_us, None)      # travels with the next answer (lockstep)
         elif typ == "TIMESYNC" and msg.tc1 == 0 and self.clock == "realtime":
             self._into_uplink(msg, t_now_us, None)     # answered when the link delivers it
         else:
@@ -492,10 +501,33 @@ class VehicleNode:
                     self.rx.rejects.absurd += 1
             elif typ == "FL_DISTURBANCE":
                 self.f_e = tuple(msg.f_e)
+            elif typ == "FL_COMMAND":
+                self._on_command(msg, t_us)
             elif typ == "TIMESYNC":
                 # our clock in ns, measured now (not the tick's nominal time), with the ground's ts1
                 now_ns = int((time.perf_counter() - self.wall_start) * 1e9)
                 self._send_down(self.mod.MAVLink_timesync_message(now_ns, msg.ts1))
+
+    def _on_command(self, msg, t_us: int) -> None:
+        """An FL_COMMAND delivered at ``t_us`` (the tick its answer's pose
+        answer reached the law): decided by the onboard stack, answered with
+        FL_COMMAND_ACK, the reason of a refusal as STATUSTEXT."""
+        m = self.mod
+        ob = self.onboard
+        mode0 = ob.mode
+        self.c.commands += 1
+        ok, why = ob.request_mode(int(msg.mode), t_us, bool(msg.force))
+        if ok:
+            result = m.MAV_RESULT_ACCEPTED
+        else:
+            self.c.commands_refused += 1
+            result = (m.MAV_RESULT_TEMPORARILY_REJECTED if why.startswith(("still spooling", "link not healthy"))
+                      else m.MAV_RESULT_DENIED)
+        self._send_down(m.MAVLink_fl_command_ack_message(t_us, msg.seq, msg.mode, result, ob.mode))
+        if not ok:
+            self._statustext(f"{MODE_NAMES.get(int(msg.mode), msg.mode)} refused: {why}"[:50], 4)
+        if ob.mode != mode0:
+            self._announce_mode()
 
     # ---------------------------------------------------------------- run --
     def handshake(self) -> None:

@@ -1,0 +1,16 @@
+# A vehicle a ground station commands (issue 13): it starts landed and disarmed on the floor, and the
+# reference comes from the ground station on offboard run --gcs (quadfl fly gcs_session --gcs udpin:...):
+# arm, take off, offboard setpoints, missions, land. Runs until the front end is stopped (Ctrl-C leaves
+# complete logs) or --duration ends it; in lockstep with a ground station it is paced at --speed 1.
+duration: 86400.0             # s: a day, in effect until stopped
+plant: ideal
+trajectory:
+  kind: commanded
+  start: [0.0, 0.0, 0.0, 0.0] # x, y (m), yaw (rad) where it rests; z is the floor's rest height
+floor:
+  enabled: true
+lifecycle:
+  start: landed
+link:
+  uplink_latency_ms: 10
+  downlink_latency_ms: 10
