@@ -61,7 +61,7 @@ from mavlink_dialect.wire import Receiver, enable_signing, load_key
 from offboard import mav_common as mc
 from offboard import px4_modes
 from offboard.commanded import floor_rest_z
-from offboard.commands import (Arm, Command, CommandRateLimit, Disarm, GcsPeers, Land, Limits, SendMessage,
+from offboard.commands import (KNOWN_GCS_IDS, Arm, Command, CommandRateLimit, Disarm, GcsPeers, Land, Limits, SendMessage,
                                SetInterval, SetMode, StartMission, Takeoff, VehicleStatus, addressed_to, decide)
 from offboard.geodesy import Origin, global_position_int, home_position
 from offboard.geofence import Geofence
@@ -129,6 +129,7 @@ class GcsFace:
         self.params = ParamTable(cfg)
         self.origin = Origin.from_config(g)
         self.peers = GcsPeers(our_system=sysid)
+        self.peers.allowed = self._allowed
         self.rate = CommandRateLimit()
         self.rest_z = floor_rest_z(cfg) if cfg.floor.enabled else None
         self.landed_start = cfg.floor.enabled and cfg.lifecycle.start == "landed"
@@ -150,6 +151,7 @@ class GcsFace:
         self.pending: dict[int, tuple] = {}    # FL_COMMAND seq -> (command id or None, src, on_accept)
         self.after_takeoff = None        # what follows a take-off plan's end (None: hold)
         self.takeoff_fly_sent = False
+        self.takeoff_end_s = None
         self.offboard_goal = None
         self.leg = None                  # the mission leg being flown
         self.leg_phase = None            # "fly" | "hold" | "land"
@@ -364,6 +366,15 @@ class GcsFace:
         elif typ.startswith("MISSION_"):
             self._on_mission(m, typ, src)
 
+    def _allowed(self, sysid: int, compid: int, t_s: float) -> str | None:
+        """Who may command: a component that announced itself as a ground station
+        (GcsPeers), or one with a known ground station's ids (MAVSDK 245/190,
+        MAVProxy 255/230, QGroundControl 255/190), whose first commands may come
+        before its first heartbeat (MAVSDK asks for AUTOPILOT_VERSION at once)."""
+        if (sysid, compid) in KNOWN_GCS_IDS:
+            return None
+        return GcsPeers.allowed(self.peers, sysid, compid, t_s)
+
     # ------------------------------------------------------------ commands --
     def _on_command(self, m, src) -> None:
         if not addressed_to(m.target_system, m.target_component, self.sysid):
@@ -473,6 +484,7 @@ class GcsFace:
             if why is not None:
                 self._say(why, mc.MAV_SEVERITY_WARNING)
             self.mode = Mode.TAKEOFF if then is None else Mode.MISSION
+            self.takeoff_end_s = self.traj.end_time() if why is None else self.t
             self.after_takeoff = then
             self.takeoff_fly_sent = False
             self.log_note(f"take-off to {z_w:.2f} m")
@@ -655,14 +667,16 @@ class GcsFace:
         self._send_all(self.mission.tick(t))
         if self.traj is None:
             return
-        if self.fl_mode == TAKEOFF and not self.takeoff_fly_sent and self.mode in (Mode.TAKEOFF, Mode.MISSION) \
-                and t >= self.traj.end_time() > 0.0:
+        if self.fl_mode == TAKEOFF and not self.takeoff_fly_sent and self.takeoff_end_s is not None \
+                and t >= self.takeoff_end_s:
+            # the take-off plan has ended (a client may have moved on already: offboard, a mission)
             self.takeoff_fly_sent = True
             then = self.after_takeoff
 
             def flying():
                 if then is None:
-                    self.mode = Mode.LOITER
+                    if self.mode is Mode.TAKEOFF:
+                        self.mode = Mode.LOITER
                 else:
                     self.leg_goal = tuple(self.traj.goal[:3])
                     self.leg_phase = "fly"

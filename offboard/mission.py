@@ -142,7 +142,8 @@ def _position_w(item: Item, lim: MissionLimits) -> tuple[float, float, float]:
         scale = 1e-4 if item.is_int else 1.0
         return tuple(float(c) for c in ned_to_enu((item.x * scale, item.y * scale, item.z)))
     if f in _GLOBAL_INT | _GLOBAL_FLOAT:
-        scale = 1e-7 if f in _GLOBAL_INT and item.is_int else 1.0
+        # MISSION_ITEM_INT carries degE7 in every global frame (MAVSDK sends GLOBAL_RELATIVE_ALT, 3, in it)
+        scale = 1e-7 if item.is_int else 1.0
         lat, lon = item.x * scale, item.y * scale
         alt = item.z + lim.origin.alt_m if f in _RELATIVE else item.z
         if not (math.isfinite(lat) and math.isfinite(lon)) or (lat, lon) == (0.0, 0.0):

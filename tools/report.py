@@ -533,7 +533,8 @@ def summarize(run_dir: Path, cfg, vstats: dict | None = None, gstats: dict | Non
     out: dict = {"flown_s": float(tr.t[-1]), "strategy": strategy_of(cfg)}
     traj = cfg.trajectory
     from offboard.kinds import make_trajectory
-    if make_trajectory(traj).continuous:            # no jumps: an error against it means something
+    # no jumps: an error against it means something (a commanded reference is the ground's, in its log)
+    if traj.kind != "commanded" and make_trajectory(traj).continuous:
         out.update(tracking_metrics(tr, traj))
     if traj.kind == "step":
         out["step"] = step_metrics(tr, traj.start, traj.target, traj.at)
