@@ -16,7 +16,7 @@ asserted is what the vehicle did (SIM_TRUTH, its modes), never how long it took.
   one and one with the wrong key are refused;
 - MAVSDK (``tools/mavsdk_session.py``, the shipped script) flies the issue's session;
 - MAVProxy: ``param show``, ``param set``, ``arm throttle``, take-off by
-  ``long MAV_CMD_NAV_TAKEOFF``, ``mode LAND``.
+  ``long MAV_CMD_NAV_TAKEOFF``, ``long MAV_CMD_NAV_LAND``.
 """
 from __future__ import annotations
 
@@ -302,7 +302,8 @@ def test_mavsdk_session(tmp_path):
                            env=_env(), capture_output=True, text=True, timeout=600)
     finally:
         out = _stop_fly(fly)
-    assert r.returncode == 0 and "mavsdk_session: done" in r.stdout, r.stdout[-3000:] + r.stderr[-3000:] + out
+    said = [ln for ln in (r.stdout + r.stderr).splitlines() if "mavsdk_session" in ln or "Warn" in ln]
+    assert r.returncode == 0 and "mavsdk_session: done" in r.stdout, "\n".join(said[-30:]) + out[-2000:]
     tr, modes = _truth(tmp_path / "run" / "vehicle.tlog")
     assert 1.45 < tr[:, 3].max() < 1.6
     for n, e in [(1, 0), (1, 1), (0, 1), (0, 0), (0.5, 0.5)]:       # the square's corners, the mission's point
@@ -319,7 +320,7 @@ def _mavproxy_cmd() -> list[str]:
 
 @pytest.mark.skipif(importlib.util.find_spec("MAVProxy") is None, reason="MAVProxy is not installed")
 def test_mavproxy_params_arm_takeoff_land(tmp_path):
-    """MAVProxy: param show, param set, arm throttle, long MAV_CMD_NAV_TAKEOFF, mode LAND; disarmed at the end."""
+    """MAVProxy: param show, param set, arm throttle, long MAV_CMD_NAV_TAKEOFF, long MAV_CMD_NAV_LAND; disarmed at the end."""
     home = tmp_path / "home"
     home.mkdir()
     env = dict(_env(), HOME=str(home), XDG_CONFIG_HOME=str(home / ".config"), XDG_CACHE_HOME=str(home / ".cache"))
@@ -331,9 +332,9 @@ def test_mavproxy_params_arm_takeoff_land(tmp_path):
                            stderr=subprocess.STDOUT, start_new_session=True)
     text = [""]
 
-    def wait_for(needle: str, deadline_s: float = DEADLINE_S) -> None:
+    def wait_for(needle: str, deadline_s: float = DEADLINE_S, count: int = 1) -> None:
         deadline = time.monotonic() + deadline_s
-        while needle not in text[0]:
+        while text[0].count(needle) < count:
             left = deadline - time.monotonic()
             assert left > 0 and mpx.poll() is None, f"MAVProxy never printed {needle!r}:\n{text[0][-3000:]}"
             r, _, _ = select.select([mpx.stdout], [], [], left)
@@ -351,13 +352,18 @@ def test_mavproxy_params_arm_takeoff_land(tmp_path):
         wait_for("Received 4")                       # the parameter list (MAVProxy prints "Received N parameters")
         say("param show MIS_TAKEOFF_ALT")
         wait_for("MIS_TAKEOFF_ALT")
-        say("param set MPC_XY_CRUISE 0.8")
-        wait_for("MPC_XY_CRUISE")
+        say("param set MPC_XY_CRUISE 0.8")          # MAVProxy queues a set and prints nothing for it:
+        for k in range(1, 21):                      # fetch (it prints a fetched value) until the set is in
+            say("param fetch MPC_XY_CRUISE")
+            wait_for("MPC_XY_CRUISE = ", count=k)
+            if "MPC_XY_CRUISE = 0.8" in text[0]:
+                break
+        assert "MPC_XY_CRUISE = 0.8" in text[0], text[0][-2000:]
         say("arm throttle")
         wait_for("ARMED")
         say(f"long MAV_CMD_NAV_TAKEOFF 0 0 0 0 0 0 {ORIGIN_ALT + 1.0}")
         wait_for("take-off done")                    # the vehicle's STATUSTEXT, forwarded by the ground
-        say("mode LAND")
+        say("long MAV_CMD_NAV_LAND 0 0 0 0 0 0 0")   # (its "mode LAND" goes to a land command wanting floats)
         wait_for("landed: disarmed")
     finally:
         if fly is not None:

@@ -390,8 +390,8 @@ def preflight(cfg, scenario: str = "") -> None:
         traj = make_trajectory(cfg.trajectory)
     except ValueError as e:
         raise FlyError(f"trajectory: {e}") from None
-    if not traj.continuous:
-        return
+    if not traj.continuous or cfg.trajectory.kind == "commanded":
+        return      # nothing planned ahead: each commanded motion is planned within gcs.max_speed_m_s, max_accel_m_s2
     env = check(traj, cfg, dt=PREFLIGHT_DT_S)
     if not env.ok:
         raise FlyError(f"the trajectory breaks the flight envelope: {env.error_line()} "
