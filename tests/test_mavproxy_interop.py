@@ -193,7 +193,7 @@ def test_mavproxy_detects_and_forwards_vehicle(tmp_path):
         t_all_seen = None
 
         def forwarded_ok() -> bool:
-            return wanted <= seen.keys() and "Detected vehicle 1" in mpx_out.text
+            return wanted <= seen.keys() and f"Detected vehicle {md.SIM_GCS_SYSID}" in mpx_out.text
 
         while True:
             now = time.monotonic()
@@ -221,7 +221,7 @@ def test_mavproxy_detects_and_forwards_vehicle(tmp_path):
                         if typ == "BAD_DATA":
                             bad += 1
                             continue
-                        if msg.get_srcSystem() != md.VEHICLE_SYSID:
+                        if msg.get_srcSystem() != md.SIM_GCS_SYSID:     # the simulator's own stream: a system of its own
                             continue
                         counts[typ] = counts.get(typ, 0) + 1
                         seen.setdefault(typ, msg)
@@ -229,7 +229,7 @@ def test_mavproxy_detects_and_forwards_vehicle(tmp_path):
                             statustexts.append(msg.text)
 
         wall_fwd = (t_all_seen - t_begin) if t_all_seen is not None else None
-        log(f"forwarded from system 1: {counts}; bad data: {bad}; statustexts: {statustexts}")
+        log(f"forwarded from system {md.SIM_GCS_SYSID}: {counts}; bad data: {bad}; statustexts: {statustexts}")
         log(f"everything seen {wall_fwd if wall_fwd is None else round(wall_fwd, 2)} s after the start")
 
         # ---- what MAVProxy forwarded, decoded with our dialect
@@ -237,7 +237,7 @@ def test_mavproxy_detects_and_forwards_vehicle(tmp_path):
         assert not missing, (f"MAVProxy did not forward {sorted(missing)} within {FORWARD_DEADLINE_S:g} s "
                              f"(got {counts}); MAVProxy said:\n{mpx_out.text}")
         hb = seen["HEARTBEAT"]
-        assert hb.get_srcSystem() == md.VEHICLE_SYSID and hb.get_srcComponent() == md.VEHICLE_COMPID
+        assert hb.get_srcSystem() == md.SIM_GCS_SYSID and hb.get_srcComponent() == md.VEHICLE_COMPID
         assert hb.type == mod.MAV_TYPE_QUADROTOR, hb
         assert hb.autopilot == mod.MAV_AUTOPILOT_GENERIC, hb
         assert hb.base_mode & mod.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, hb
@@ -247,7 +247,7 @@ def test_mavproxy_detects_and_forwards_vehicle(tmp_path):
         assert all(abs(v) < 1e3 for v in (lp.x, lp.y, lp.z, lp.vx, lp.vy, lp.vz)), lp
         assert counts["ATTITUDE"] >= 10 and counts["LOCAL_POSITION_NED"] >= 10, counts
         assert bad == 0, f"{bad} forwarded datagrams did not parse as MAVLink"
-        assert "Detected vehicle 1" in mpx_out.text, f"MAVProxy never detected vehicle 1:\n{mpx_out.text}"
+        assert f"Detected vehicle {md.SIM_GCS_SYSID}" in mpx_out.text, f"MAVProxy never detected the simulator's system:\n{mpx_out.text}"
 
         # ---- the vehicle survived what MAVProxy sent it, and finished its run
         assert vehicle.poll() is not None and ground.poll() is not None, (
