@@ -19,7 +19,7 @@ import mavlink_dialect as md
 
 OUR_IDS = range(45000, 45100)
 OUR_MESSAGES = ("FL_HELLO", "FL_SNAP_FF", "FL_DISTURBANCE", "FL_VEHICLE_STATE", "SIM_TRUTH",
-                "FL_ATTITUDE_TARGET")
+                "FL_ATTITUDE_TARGET", "FL_COMMAND", "FL_COMMAND_ACK")
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -1,5 +1,5 @@
-# A vehicle a ground station commands (issue 13): it starts landed and disarmed on the floor, and the
-# reference comes from the ground station on offboard run --gcs (quadfl fly gcs_session --gcs udpin:...):
+# Landed and disarmed, commanded from a ground station (MAVSDK, MAVProxy, QGC).
+# Issue 13: the reference comes from the ground station on quadfl fly gcs_session --gcs ENDPOINT:
 # arm, take off, offboard setpoints, missions, land. Runs until the front end is stopped (Ctrl-C leaves
 # complete logs) or --duration ends it; in lockstep with a ground station it is paced at --speed 1.
 duration: 86400.0             # s: a day, in effect until stopped
