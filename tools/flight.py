@@ -97,10 +97,10 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
             "--stats", str(out / "vehicle_stats.json")]
     if not quiet:
         vcmd.append("--progress")
+    if gcs is not None and speed is None and clock == "lockstep":
+        speed = 1.0                 # a person at a ground station: time as they know it
     if speed is not None:
         vcmd += ["--speed", str(speed)]
-    if gcs is not None:
-        vcmd += ["--gcs", gcs]
     mocap_port = None
     if cfg.sensors.pose_path == "mocap":
         # the ground's pose socket, named to both before either starts (a free port, closed
@@ -120,7 +120,7 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
     children: list[subprocess.Popen] = []
     try:
         return _fly_children(cfg, cfg_path, out, clock, vcmd, env, show, backstop, children, plot, glink,
-                             mocap_port)
+                             mocap_port, gcs)
     except BaseException:
         stopping.set()
         _stop_children(children, backstop)
@@ -173,7 +173,7 @@ def _arm_death_signal():
 
 def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], env: dict, show, backstop: float,
                   children: list[subprocess.Popen], plot: bool, glink: str | None = None,
-                  mocap_port: int | None = None) -> dict:
+                  mocap_port: int | None = None, gcs: str | None = None) -> dict:
     py = sys.executable
     wall0 = time.perf_counter()
     veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
@@ -207,7 +207,8 @@ def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], e
     gcmd = [py, "-m", "offboard.cli", "run", "--config", str(cfg_path), "--vehicle",
             glink or f"udpout:127.0.0.1:{port}", "--out", str(out / "offboard.tlog"),
             "--stats", str(out / "offboard_stats.json")] + (["--timesync"] if clock == "realtime" else []) \
-        + ([] if mocap_port is None else ["--pose-source", f"udpin:127.0.0.1:{mocap_port}"])
+        + ([] if mocap_port is None else ["--pose-source", f"udpin:127.0.0.1:{mocap_port}"]) \
+        + ([] if gcs is None else ["--gcs", gcs])
     gnd = subprocess.Popen(gcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                            process_group=0, preexec_fn=_arm_death_signal())
     children.append(gnd)
@@ -413,8 +414,8 @@ def preflight(cfg, scenario: str = "") -> None:
         traj = make_trajectory(cfg.trajectory)
     except ValueError as e:
         raise FlyError(f"trajectory: {e}") from None
-    if not traj.continuous:
-        return
+    if not traj.continuous or cfg.trajectory.kind == "commanded":
+        return      # nothing planned ahead: each commanded motion is planned within gcs.max_speed_m_s, max_accel_m_s2
     env = check(traj, cfg, dt=PREFLIGHT_DT_S)
     if not env.ok:
         raise FlyError(f"the trajectory breaks the flight envelope: {env.error_line()} "
