@@ -19,8 +19,14 @@ What it serves, each by its pure module (this module is the wiring):
   position setpoints are flown in OFFBOARD, each new target planned from the
   current reference (:mod:`offboard.commanded`), the plan's samples checked
   against the fence (:mod:`offboard.geofence`: refused, not clipped).
-  Velocity and acceleration setpoints are parsed and refused (counted, one
-  STATUSTEXT): this ground does not fly them yet. A stream silent for
+  Velocity setpoints (position ignored) are flown too: clipped to
+  ``gcs.max_speed_m_s`` in norm as PX4 clips them (one STATUSTEXT per run of
+  clipped ones), reached by a transition from the current reference within
+  ``gcs.max_accel_m_s2`` and kept at constant velocity (yaw held, or the yaw
+  rate integrated) until the next setpoint, the stream's loss (a stop) or the
+  fence (a stop planned inside it, ``Geofence.time_to_exit``).
+  Acceleration setpoints are parsed and refused (counted, one STATUSTEXT): an
+  acceleration held has no bound on speed or position. A stream silent for
   ``gcs.offboard_loss_timeout_s`` falls back to hold (AUTO.LOITER).
 - the mission protocol: :class:`offboard.mission.MissionServer`; legs flown
   one after the other, each planned from the current reference, reached when
@@ -60,7 +66,7 @@ from mavlink_dialect.transport import UDP_RCVBUF_BYTES
 from mavlink_dialect.wire import Receiver, enable_signing, load_key
 from offboard import mav_common as mc
 from offboard import px4_modes
-from offboard.commanded import floor_rest_z
+from offboard.commanded import MAX_YAW_RATE, floor_rest_z
 from offboard.commands import (KNOWN_GCS_IDS, Arm, Command, CommandRateLimit, Disarm, GcsPeers, Land, Limits, SendMessage,
                                SetInterval, SetMode, StartMission, Takeoff, VehicleStatus, addressed_to, decide)
 from offboard.geodesy import Origin, global_position_int, home_position
@@ -68,7 +74,8 @@ from offboard.geofence import Geofence
 from offboard.mission import MissionLimits, MissionServer, item_from_fields
 from offboard.params import ParamTable
 from offboard.px4_modes import Mode
-from offboard.setpoints import POSITION, Refusal, SetpointStream, fence_check, parse_local_ned
+from offboard.setpoints import (ACCELERATION, VELOCITY, Refusal, Setpoint, SetpointStream, fence_check,
+                                parse_local_ned)
 
 # the vehicle's onboard modes (the dialect's FL_MODE)
 HOLD, FLY, FAILSAFE, DISARMED, ARMED, TAKEOFF, LAND = 0, 1, 2, 3, 4, 5, 6
@@ -157,8 +164,10 @@ class GcsFace:
         self.leg_phase = None            # "fly" | "hold" | "land"
         self.leg_arrived_s = None
         self.last_refusal = ""
+        self.last_clip = ""
         self.counts = {"rx": 0, "commands": 0, "commands_denied": 0, "commands_unsupported": 0, "not_addressed": 0,
                        "not_a_gcs": 0, "flood": 0, "unsigned_refused": 0, "setpoints": 0, "setpoints_refused": 0,
+                       "setpoints_clipped": 0, "fence_stops": 0,
                        "fence_refused": 0, "param_sets": 0, "mission_uploads": 0, "vehicle_refusals": 0,
                        "sent": 0, "send_errors": 0}
 
@@ -514,7 +523,10 @@ class GcsFace:
         self.after_takeoff = None
 
     def _follow(self, sp) -> None:
-        """Fly to a position setpoint (OFFBOARD): a new target is planned from the current reference."""
+        """Fly a setpoint (OFFBOARD): a new target is planned from the current reference."""
+        if sp.kind == VELOCITY:
+            self._follow_velocity(sp)
+            return
         goal = sp.p_w
         key = (goal, sp.yaw_w)
         if key == self.offboard_goal:
@@ -525,6 +537,47 @@ class GcsFace:
         if why is not None:
             self.counts["fence_refused"] += 1
             self._say(why, mc.MAV_SEVERITY_WARNING)
+
+    def _follow_velocity(self, sp) -> None:
+        """A velocity setpoint (already within the speed limit): reach it from the current
+        reference, then keep it until the next setpoint, the stream's loss or the fence."""
+        key = (VELOCITY, sp.v_w, sp.yaw_w, None if sp.yaw_w is not None else sp.yaw_rate_w)
+        if key == self.offboard_goal:
+            return
+        why = self.traj.plan_velocity(sp.v_w, sp.yaw_w, sp.yaw_rate_w, self.t, self.max_accel,
+                                      name="velocity setpoint", fence=self.fence, max_speed=self.max_speed)
+        if why is None or why.startswith("fence"):
+            self.offboard_goal = key             # flown (or stopped at the fence): not planned again
+        if why is not None:
+            if why.startswith("fence"):
+                self.counts["fence_stops"] += 1
+            if why != self.last_refusal:         # a refused one is retried with the next: said once
+                self.last_refusal = why
+                self._say(why, mc.MAV_SEVERITY_WARNING)
+
+    def _clip_speed(self, sp):
+        """PX4 clips a velocity setpoint to its limits (MPC_XY_VEL_MAX..): so does this ground, to
+        ``gcs.max_speed_m_s`` in norm (the direction kept), once said per stream of clipped ones;
+        a yaw rate is clipped to the planner's yaw-rate limit likewise."""
+        v = sp.v_w
+        n = math.sqrt(sum(c * c for c in v))
+        rate = sp.yaw_rate_w
+        notes = {}
+        if n > self.max_speed:
+            v = tuple(c * self.max_speed / n for c in v)
+            notes["speed"] = f"speed {n:.2f} m/s clipped to {self.max_speed:g} m/s"
+        if sp.yaw_w is None and rate is not None and abs(rate) > MAX_YAW_RATE:
+            rate = math.copysign(MAX_YAW_RATE, rate)
+            notes["yaw rate"] = f"yaw rate {abs(sp.yaw_rate_w):.2f} rad/s clipped to {MAX_YAW_RATE:g} rad/s"
+        what = "+".join(notes)
+        if what != self.last_clip:                   # once per run of clipped setpoints, not 20 a second
+            self.last_clip = what
+            if notes:
+                self._say("setpoint: " + ", ".join(notes.values()), mc.MAV_SEVERITY_INFO)
+        if not notes:
+            return sp
+        self.counts["setpoints_clipped"] += 1
+        return Setpoint(sp.kind, sp.p_w, v, sp.a_w, sp.yaw_w, rate, sp.t_s)
 
     def _on_setpoint(self, m, src) -> None:
         if not addressed_to(m.target_system, m.target_component, self.sysid) or \
@@ -541,8 +594,11 @@ class GcsFace:
             if f is not None:
                 self.counts["fence_refused"] += 1
                 sp = f
-            elif sp.kind != POSITION:
-                sp = Refusal(f"setpoint: {sp.kind} setpoints are not flown (position only)")
+            elif sp.kind == ACCELERATION:
+                sp = Refusal("setpoint: acceleration setpoints are not flown (position or velocity): "
+                             "an acceleration held has no speed or position bound")
+            elif sp.kind == VELOCITY:
+                sp = self._clip_speed(sp)
         if isinstance(sp, Refusal):
             self.stream.on_setpoint(sp)
             self.counts["setpoints_refused"] += 1
