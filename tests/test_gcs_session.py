@@ -256,6 +256,52 @@ def test_commanded_session_through_the_node(tmp_path):
     assert r.returncode == 0 and "identical" in r.stdout, r.stdout + r.stderr
 
 
+VEL_MASK = 0x0DC7           # position, acceleration, yaw and yaw rate ignored: a velocity setpoint (yaw kept)
+V_NORTH = 0.5               # m/s, the stream's velocity (NED north: world ENU y)
+
+
+def test_velocity_setpoint_stream_moves_the_vehicle_at_that_velocity(tmp_path):
+    """Offboard velocity setpoints: the truth moves north at the commanded speed; the stream's loss holds."""
+    c = Client()
+    fly = _start_fly(tmp_path, c.port)
+    try:
+        c.until(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1, "the vehicle's heartbeat")
+        assert c.command(R.MAV_CMD_COMPONENT_ARM_DISARM, 1) == R.MAV_RESULT_ACCEPTED
+        assert c.command(R.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == R.MAV_RESULT_ACCEPTED
+        c.until(lambda m: m.get_type() == "LOCAL_POSITION_NED" and m.z < -1.45 and abs(m.vz) < 0.02, "1.5 m")
+        nxt = [0.0]
+
+        def stream():
+            if time.monotonic() >= nxt[0]:
+                nxt[0] = time.monotonic() + 0.05
+                c.send(c.mav.set_position_target_local_ned_encode(
+                    0, 1, 1, R.MAV_FRAME_LOCAL_NED, VEL_MASK, 0, 0, 0, V_NORTH, 0.0, 0.0, 0, 0, 0, 0.0, 0.0))
+        c.until(lambda m: m.get_type() == "HEARTBEAT", "a beat while streaming", every=stream)
+        c.send(c.mav.command_long_encode(1, 1, SET_MODE, 0, CUSTOM, 6, 0, 0, 0, 0, 0))
+        ack = c.until(lambda m: m.get_type() == "COMMAND_ACK" and m.command == SET_MODE, "offboard", every=stream)
+        assert ack.result == R.MAV_RESULT_ACCEPTED
+        c.until(lambda m: m.get_type() == "LOCAL_POSITION_NED" and m.x > 1.6, "1.6 m north", every=stream)
+        # the stream stops: a stop, AUTO.LOITER
+        c.until(lambda m: m.get_type() == "STATUSTEXT" and "Offboard lost" in m.text, "the setpoint timeout")
+        c.until(lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == PX4_LOITER, "AUTO.LOITER")
+        c.until(lambda m: m.get_type() == "LOCAL_POSITION_NED" and abs(m.vx) < 0.01, "at rest")
+        assert not any("not flown" in t for t in c.texts), c.texts
+    finally:
+        out = _stop_fly(fly)
+    tr, _ = _truth(tmp_path / "run" / "vehicle.tlog")
+    y = tr[:, 2]
+    cruise = (y > 0.6) & (y < 1.5)                 # after the transition (0.25 m), before the stop
+    t_c, y_c = tr[cruise, 0], y[cruise]
+    v = np.polyfit(t_c, y_c, 1)[0]
+    assert abs(v - V_NORTH) < 0.02, (v, out)
+    assert np.abs(tr[cruise, 1]).max() < 0.05 and np.abs(tr[cruise, 3] - 1.5).max() < 0.05
+    assert y.max() < 2.5                           # it stopped (inside the fence)
+    print(f"velocity setpoint {V_NORTH} m/s: truth {v:.4f} m/s over y 0.6..1.5 m")
+    r = subprocess.run([sys.executable, "-m", "vehicle_sil.cli", "replay", str(tmp_path / "run" / "vehicle.tlog")],
+                       cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300, check=False)
+    assert r.returncode == 0 and "identical" in r.stdout, r.stdout + r.stderr
+
+
 def test_signed_ground_station_link(tmp_path):
     """With gcs.signing_key_file: the key's holder arms; unsigned and wrong-key clients cannot."""
     keyfile = tmp_path / "gcs.key"
