@@ -344,7 +344,9 @@ def test_mavsdk_session(tmp_path):
     port = _free_port()
     fly = _start_fly(tmp_path, port)
     try:
-        r = subprocess.run([sys.executable, "-m", "tools.mavsdk_session", f"udpin://127.0.0.1:{port}"], cwd=ROOT,
+        # a generous guard on each step (wall time): on a loaded machine the pair flies slower
+        r = subprocess.run([sys.executable, "-m", "tools.mavsdk_session", f"udpin://127.0.0.1:{port}",
+                            "--timeout", str(3 * DEADLINE_S)], cwd=ROOT,
                            env=_env(), capture_output=True, text=True, timeout=600)
     finally:
         out = _stop_fly(fly)

@@ -47,7 +47,7 @@ def session(system, say=print) -> None:
     mission.start_mission()
     wait_for(lambda: mission.is_mission_finished(), "the mission")
     action.land()
-    wait_for(lambda: not tel.armed(), "landed and disarmed", timeout_s=60.0)
+    wait_for(lambda: not tel.armed(), "landed and disarmed")
 
 
 def mission_item(home, north_m: float, east_m: float):
@@ -70,12 +70,17 @@ def near(pv, n: float, e: float, tol: float) -> bool:
     return math.hypot(p.north_m - n, p.east_m - e) < tol and abs(-p.down_m - ALT_M) < tol
 
 
-def wait_until(tel, ok, what: str, timeout_s: float = 30.0) -> None:
+STEP_TIMEOUT_S = [60.0]      # s of wall time one step may take (--timeout): a guard, the vehicle sets the pace
+
+
+def wait_until(tel, ok, what: str, timeout_s: float | None = None) -> None:
     wait_for(lambda: ok(tel.position_velocity_ned()), what, timeout_s)
 
 
-def wait_for(ok, what: str, timeout_s: float = 60.0) -> None:
-    """Poll ``ok()`` every 50 ms of wall time (telemetry comes at the vehicle's pace) up to ``timeout_s``."""
+def wait_for(ok, what: str, timeout_s: float | None = None) -> None:
+    """Poll ``ok()`` every 50 ms of wall time (telemetry comes at the vehicle's pace) up to
+    ``timeout_s`` (default ``--timeout``: a loaded machine flies the lockstep pair slower)."""
+    timeout_s = STEP_TIMEOUT_S[0] if timeout_s is None else timeout_s
     deadline = time.monotonic() + timeout_s
     while not ok():
         if time.monotonic() > deadline:
@@ -88,8 +93,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.mavsdk_session", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("url", nargs="?", default="udpin://127.0.0.1:14540", help="MAVSDK connection URL")
-    ap.add_argument("--timeout", type=float, default=30.0, help="s to wait for the vehicle")
+    ap.add_argument("--timeout", type=float, default=60.0,
+                    help="s of wall time to wait for the vehicle, and for each step of the session")
     args = ap.parse_args(argv)
+    STEP_TIMEOUT_S[0] = args.timeout
     from mavsdk import ComponentType, Configuration, Mavsdk
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     sdk.add_any_connection(args.url)
