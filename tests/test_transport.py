@@ -234,7 +234,7 @@ def test_serial_transport_reads_frames_from_the_line(pty_pair):
 
 # ------------------------------------------------------------- endpoints --
 
-@pytest.mark.parametrize("spec,want", [
+@pytest.mark.parametrize("spec,want", [          # parsing only: nothing is bound to these ports
     ("udpin:127.0.0.1:14560", ("udpin", "127.0.0.1", 14560, "", 0)),
     ("udpout:10.0.0.2:14550", ("udpout", "10.0.0.2", 14550, "", 0)),
     ("serial:/dev/ttyUSB0:57600", ("serial", "", 0, "/dev/ttyUSB0", 57600)),

@@ -22,12 +22,17 @@ from tools.procnet import udp_peer_alive  # noqa: E402
 
 
 def _gcs(spec: str | None, opt: str = "--gcs"):
+    """``udpout:HOST:PORT`` -> (host, port), written as every endpoint is (mavlink_dialect/transport.py)."""
     if spec is None:
         return None
-    parts = spec.split(":")
-    if len(parts) != 3 or parts[0] != "udpout" or not parts[2].isdigit() or not 0 < int(parts[2]) < 65536:
+    from mavlink_dialect.transport import EndpointError, parse_endpoint
+    try:
+        ep = parse_endpoint(spec, opt)
+    except EndpointError as e:
+        raise ConfigError(str(e)) from None
+    if ep.kind != "udpout":
         raise ConfigError(f"{opt} expects udpout:HOST:PORT, got '{spec}'")
-    return parts[1], int(parts[2])
+    return ep.host, ep.port
 
 
 def build_parser() -> argparse.ArgumentParser:

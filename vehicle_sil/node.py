@@ -242,11 +242,7 @@ class VehicleNode:
         self.mocap_line.push(t_r, buf)
         self.c.poses_sent += 1
         if self.clock == "lockstep" and not self.ground_lost and not self.replaying:
-            self.release[t_us] = t_r
-            if len(self.release) > 4 * self.release_keep:
-                cut = t_us - self.release_keep * self.tick_us * self.pose_div
-                self.release = {k: v for k, v in self.release.items() if k >= cut}
-            self.awaiting.append([t_us, sched.answer_due_us(t_us, self._answer_lag_us()), False])
+            self._await_answer(t_us, t_r)       # due at t + L_mocap + L_up (MocapSchedule.answer_due_us)
 
     def _mocap_tick(self, t_us: int) -> None:
         """Send the motion-capture samples due now; in lockstep, before a downlink
@@ -651,13 +647,19 @@ class VehicleNode:
         self.c.poses_sent += 1
         if arrivals and self.clock == "lockstep" and not self.ground_lost and not self.replaying:
             t_r = min(arrivals)
-            # kept (not popped on the answer) so a duplicated pose's second answer gets the
-            # same, deterministic send time; forgotten once far older than any valid command
-            self.release[t_us] = t_r
-            if len(self.release) > 4 * self.release_keep:
-                cut = t_us - self.release_keep * self.tick_us * self.pose_div
-                self.release = {k: v for k, v in self.release.items() if k >= cut}
-            self.awaiting.append([t_us, t_r + self._answer_lag_us(), False])
+            self._await_answer(t_us, t_r)
+
+    def _await_answer(self, t_us: int, t_r: int) -> None:
+        """Lockstep: the pose taken at ``t_us`` reaches the ground at ``t_r``
+        (radio or motion capture); remember when, and await its answer.
+        ``release`` is kept (not popped on the answer) so a duplicated pose's
+        second answer gets the same, deterministic send time; forgotten once far
+        older than any valid command."""
+        self.release[t_us] = t_r
+        if len(self.release) > 4 * self.release_keep:
+            cut = t_us - self.release_keep * self.tick_us * self.pose_div
+            self.release = {k: v for k, v in self.release.items() if k >= cut}
+        self.awaiting.append([t_us, t_r + self._answer_lag_us(), False])
 
     def _answer_lag_us(self) -> int:
         """Lockstep: the answer to a pose that reaches the ground at ``t_r`` is
