@@ -325,9 +325,13 @@ def test_signed_ground_station_link(tmp_path):
         assert good.armed()
         assert good.command(R.MAV_CMD_COMPONENT_ARM_DISARM, 0) == R.MAV_RESULT_ACCEPTED
     finally:
-        _stop_fly(fly)
+        fly_out = _stop_fly(fly)
     import json
-    st = json.loads((tmp_path / "run" / "offboard_stats.json").read_text())["gcs"]
+    stats = tmp_path / "run" / "offboard_stats.json"
+    assert stats.exists(), f"the ground wrote no stats; quadfl said:\n{fly_out}"
+    seen = json.loads(stats.read_text())
+    assert "gcs" in seen, f"{seen}; quadfl said:\n{fly_out}"
+    st = seen["gcs"]
     assert st["counts"]["unsigned_refused"] >= 2
     assert st["rejected_signed"]["unsigned"] >= 1 and st["rejected_signed"]["bad_signature"] >= 1
 
@@ -394,6 +398,7 @@ def test_mavproxy_params_arm_takeoff_land(tmp_path):
         mpx.stdin.flush()
 
     fly = None
+    fly_out = ""
     try:
         fly = _start_fly(tmp_path, port)
         wait_for("Detected vehicle 1:1")
@@ -415,7 +420,7 @@ def test_mavproxy_params_arm_takeoff_land(tmp_path):
         wait_for("landed: disarmed")
     finally:
         if fly is not None:
-            _stop_fly(fly)
+            fly_out = _stop_fly(fly)
         if mpx.poll() is None:
             os.killpg(mpx.pid, signal.SIGTERM)
             try:
@@ -427,5 +432,9 @@ def test_mavproxy_params_arm_takeoff_land(tmp_path):
     assert 0.95 < tr[:, 3].max() < 1.1
     assert LAND_MODE in modes and modes[-1] == DISARMED
     import json
-    cfg_seen = json.loads((tmp_path / "run" / "offboard_stats.json").read_text())["gcs"]["counts"]
+    stats = tmp_path / "run" / "offboard_stats.json"
+    assert stats.exists(), f"the ground wrote no stats; quadfl said:\n{fly_out}"
+    seen = json.loads(stats.read_text())
+    assert "gcs" in seen, f"{seen}; quadfl said:\n{fly_out}"
+    cfg_seen = seen["gcs"]["counts"]
     assert cfg_seen["param_sets"] >= 1

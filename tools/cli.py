@@ -210,7 +210,12 @@ def run_node(node, stats_path: str | None, prog: str) -> int:
         return node.run()
     finally:
         if stats_path:
-            write_stats(stats_path, node.stats(), prog)
+            try:
+                stats = node.stats()
+            except Exception as e:  # noqa: BLE001 - say what broke, in the file and on the way out
+                write_stats(stats_path, {"stats_error": f"{type(e).__name__}: {e}"}, prog)
+                raise
+            write_stats(stats_path, stats, prog)
 
 
 def write_stats(path: str, stats: dict, prog: str) -> None:
