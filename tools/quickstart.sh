@@ -23,6 +23,7 @@ pip_q() { "$VENV/bin/python" -m pip install --disable-pip-version-check -q -c co
 
 if [ "$what" = demo ]; then
   pip_q .
+  "$VENV/bin/python" -m vehicle_sil.kernels      # compile the plant's kernels once, into their cache
   mkdir -p runs
   "$VENV/bin/quadfl" demo --out runs/demo --overwrite
   echo
@@ -39,5 +40,6 @@ fi
 # left-out requirements as an ERROR that looked like a failed install.
 pip_q -e '.[test]' pyserial pynmeagps defusedxml
 pip_q --no-deps MAVProxy
+"$VENV/bin/python" -m vehicle_sil.kernels
 echo "quickstart: MAVProxy is installed without its map and GUI dependencies (opencv, vtk, wxPython): the interop test does not use them"
 exec "$VENV/bin/python" -m pytest -q

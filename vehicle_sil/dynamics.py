@@ -169,7 +169,21 @@ class _RigidBody:
     coefficient off by that fraction): the rotors make ``1 + thrust_error``
     times the commanded thrust, which the law does not know of."""
 
-    __slots__ = ("_x", "_inv_mass", "_f_ext_w", "_thrust_gain", "_floor", "_a_contact")
+    __slots__ = ("_x", "_inv_mass", "_f_ext_w", "_thrust_gain", "_floor", "_a_contact", "_rk4")
+
+    #: the step away from the floor, ``(x, cmd, params, dt) -> x'``: the reference
+    #: (rk4_step over the plant's derivative) unless :meth:`use_kernels` swapped in
+    #: the compiled one (vehicle_sil/kernels.py, bit for bit the same)
+    _KERNEL_NAME = ""
+
+    def use_kernels(self, kernels) -> bool:
+        """Integrate with the compiled step of :mod:`vehicle_sil.kernels` (the
+        namespace :func:`vehicle_sil.kernels.load` returns); ``None`` keeps the
+        reference. Whether the compiled one is in use."""
+        if kernels is None:
+            return False
+        self._rk4 = getattr(kernels, self._KERNEL_NAME)
+        return True
 
     # -- read-only state ------------------------------------------------
     @property
@@ -274,6 +288,7 @@ class IdealPlant(_RigidBody):
     """
 
     __slots__ = ("_params", "_lag", "_u_cmd", "_alpha_b", "_fparams")
+    _KERNEL_NAME = "ideal_rk4"
 
     def __init__(self, ideal, vehicle, gravity: float,
                  p0_w: Sequence[float] = _ZERO3, yaw0: float = 0.0,
@@ -289,6 +304,7 @@ class IdealPlant(_RigidBody):
         self._f_ext_w = _ZERO3
         self._u_cmd = u0
         self._alpha_b = _ZERO3
+        self._rk4 = _ideal_rk4_ref
         self._sense_floor()
 
     @property
@@ -328,7 +344,7 @@ class IdealPlant(_RigidBody):
             self._x = rk4_step(ideal_derivative_floor, x, cmd, self._fparams, dt)
             self._a_contact = contact_accel(fl, self._x)
         else:
-            self._x = rk4_step(ideal_derivative, x, cmd, self._params, dt)
+            self._x = self._rk4(x, cmd, self._params, dt)
             self._a_contact = None
         self._f_ext_w = (fx, fy, fz)
         self._u_cmd = u_cmd
@@ -459,6 +475,16 @@ def rotor_derivative(x: Sequence[float], cmd: tuple, params: tuple) -> tuple:
             (c0 - w0) * itm, (c1 - w1) * itm, (c2 - w2) * itm, (c3 - w3) * itm)
 
 
+def _ideal_rk4_ref(x, cmd, params, dt) -> tuple:
+    """The reference step of the ideal plant (vehicle_sil/kernels.py compiles the same)."""
+    return rk4_step(ideal_derivative, x, cmd, params, dt)
+
+
+def _rotor_rk4_ref(x, cmd, params, dt) -> tuple:
+    """The reference step of the rotor plant (vehicle_sil/kernels.py compiles the same)."""
+    return rk4_step(rotor_derivative, x, cmd, params, dt)
+
+
 def rotor_derivative_floor(x: Sequence[float], cmd: tuple, params: tuple) -> tuple:
     """:func:`rotor_derivative` with the floor: ``params = (rotor params,
     FloorParams)`` (:func:`vehicle_sil.floor.with_contact`)."""
@@ -587,6 +613,7 @@ class RotorPlant(_RigidBody):
 
     __slots__ = ("_params", "_mixer", "_k_f",
                  "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_omega_mix", "_fparams")
+    _KERNEL_NAME = "rotor_rk4"
 
     def __init__(self, vehicle, gravity: float,
                  p0_w: Sequence[float] = _ZERO3, yaw0: float = 0.0,
@@ -612,6 +639,7 @@ class RotorPlant(_RigidBody):
         self._saturated = False
         self._achieved_u = 4.0 * f_h / m
         self._omega_mix = _ZERO3
+        self._rk4 = _rotor_rk4_ref
         self._sense_floor()
 
     @property
@@ -661,7 +689,7 @@ class RotorPlant(_RigidBody):
             self._x = rk4_step(rotor_derivative_floor, x, cmd, self._fparams, dt)
             self._a_contact = contact_accel(fl, self._x)
         else:
-            self._x = rk4_step(rotor_derivative, x, cmd, self._params, dt)
+            self._x = self._rk4(x, cmd, self._params, dt)
             self._a_contact = None
         self._f_ext_w = (fx, fy, fz)
         self._f_cmd = f

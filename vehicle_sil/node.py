@@ -46,6 +46,7 @@ from mavlink_dialect.tlog import TlogWriter
 from mavlink_dialect.transport import Peer, Transport
 from mavlink_dialect.wire import Receiver, load_key, strip_signature, validate
 from vehicle_sil.attitude import ATTITUDE_LAWS
+from vehicle_sil import kernels
 from vehicle_sil.dynamics import make_plant, quat_from_yaw
 from vehicle_sil.law import law_params
 from vehicle_sil import seeds
@@ -143,6 +144,7 @@ class VehicleNode:
         self.n_ticks = int(round(fixed_duration(cfg) * 1e6 / self.tick_us))   # auto: a one-line error
         self.P = law_params(c, self.dt)
         self.plant = make_plant(cfg)
+        self.plant_kernel = "python"
         self.disturbance = make_disturbance(cfg)
         try:
             self.uplink, self.downlink = links_from_config(cfg)
@@ -696,6 +698,10 @@ class VehicleNode:
     def run(self) -> int:
         """Fly the scenario; returns a process exit code."""
         try:
+            # the compiled plant step, loaded while the ground starts (its hello waits in
+            # the socket): about 0.7 s from numba's cache, which would otherwise add to
+            # the flight's start (vehicle_sil/kernels.py)
+            self.plant_kernel = "numba" if self.plant.use_kernels(kernels.load()) else "python"
             if not self.replaying:
                 self.handshake()
             # Move everything alive now (the 1.8 MB generated dialect above all) out of
@@ -872,7 +878,7 @@ class VehicleNode:
         wall = (self.wall_end or time.perf_counter()) - (self.wall_start or time.perf_counter())
         sim = self.t_us * 1e-6
         out = {
-            "clock": self.clock, "sim_s": sim, "wall_s": wall,
+            "clock": self.clock, "sim_s": sim, "wall_s": wall, "plant_kernel": self.plant_kernel,
             "speed": sim / wall if wall > 0 else None,
             "ticks": self.t_us // self.tick_us,
             "counters": {**{k: v for k, v in self.c.__dict__.items() if k != "by_type"},

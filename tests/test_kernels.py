@@ -1,0 +1,88 @@
+"""The compiled plant steps (vehicle_sil/kernels.py) against the reference
+(vehicle_sil/dynamics.py rk4_step over the plants' derivatives): bit for bit."""
+import math
+import random
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from configs.schema import load_config
+from vehicle_sil import kernels
+from vehicle_sil.dynamics import make_plant, rk4_step, ideal_derivative, rotor_derivative
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def k():
+    loaded = kernels.load()
+    assert loaded is not None, "numba is a dependency: the compiled kernels must load here"
+    return loaded
+
+
+def _unit_q(rng):
+    q = [rng.gauss(0.0, 1.0) for _ in range(4)]
+    n = math.sqrt(sum(a * a for a in q))
+    return tuple(a / n for a in q)
+
+
+def test_ideal_step_is_the_reference_bit_for_bit(k):
+    rng = random.Random(7)
+    for _ in range(5000):
+        x = tuple(rng.uniform(-50, 50) for _ in range(6)) + _unit_q(rng) + \
+            tuple(rng.uniform(-30, 30) for _ in range(3)) + (rng.uniform(0.0, 40.0),)
+        cmd = tuple(rng.uniform(-100, 100) for _ in range(7))
+        params = (9.81, rng.choice([0.0, 12.5, 50.0]))
+        dt = rng.choice([0.002, 0.001, 1e-4])
+        assert k.ideal_rk4(x, cmd, params, dt) == rk4_step(ideal_derivative, x, cmd, params, dt)
+
+
+def test_rotor_step_is_the_reference_bit_for_bit(k):
+    rng = random.Random(8)
+    for _ in range(5000):
+        x = tuple(rng.uniform(-50, 50) for _ in range(6)) + _unit_q(rng) + \
+            tuple(rng.uniform(-30, 30) for _ in range(3)) + tuple(rng.uniform(0, 1500) for _ in range(4))
+        cmd = tuple(rng.uniform(0, 1500) for _ in range(4)) + tuple(rng.uniform(-20, 20) for _ in range(3))
+        params = (9.81, 1 / rng.uniform(0.3, 2.0), rng.uniform(1e-6, 1e-5), rng.uniform(1e-8, 1e-7),
+                  rng.uniform(0.05, 0.3), *(rng.uniform(1e-3, 1e-2) for _ in range(3)),
+                  *(rng.uniform(100, 1000) for _ in range(3)), 1 / rng.uniform(0.01, 0.1))
+        assert k.rotor_rk4(x, cmd, params, 0.002) == rk4_step(rotor_derivative, x, cmd, params, 0.002)
+
+
+@pytest.mark.parametrize("plant", ["ideal", "rotors"])
+def test_a_plant_with_the_kernel_flies_as_the_reference(k, plant):
+    """A thousand steps with changing commands and a wind force: the same states."""
+    cfg = load_config("hover", {"plant": plant})
+    ref, fast = make_plant(cfg), make_plant(cfg)
+    assert fast.use_kernels(k) and not ref.use_kernels(None)
+    rng = random.Random(3)
+    for i in range(1000):
+        u = 9.81 + rng.uniform(-3, 3)
+        a = (rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-1, 1))
+        f = (rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1))
+        ref.step(0.002, u, a, f)
+        fast.step(0.002, u, a, f)
+        assert fast.state_tuple() == ref.state_tuple(), i
+
+
+def test_disabled_by_the_environment():
+    """QUADFL_NO_NUMBA=1: the reference runs (load returns None)."""
+    code = "from vehicle_sil import kernels; print(kernels.load() is None)"
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       env={"QUADFL_NO_NUMBA": "1", "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT)})
+    assert r.stdout.strip() == "True", r.stderr
+
+
+def test_an_unusable_cache_folder_is_not_relied_on(tmp_path):
+    """A cache folder that cannot be made (a file stands in its path): the
+    reference runs, with no error."""
+    import os
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    code = "from vehicle_sil import kernels; print(kernels.load() is None)"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(blocker / "sub"), PYTHONPATH=str(ROOT))
+    env.pop("QUADFL_NO_NUMBA", None)
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, env=env)
+    assert r.stdout.strip() == "True" and not r.stderr, r.stderr

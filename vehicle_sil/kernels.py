@@ -1,0 +1,102 @@
+"""Compiled RK4 steps of the two plants (numba), for the 500 Hz hot path.
+
+The reference is :func:`vehicle_sil.dynamics.rk4_step` over
+:func:`~vehicle_sil.dynamics.ideal_derivative` (eq. ``sys2``) and
+:func:`~vehicle_sil.dynamics.rotor_derivative`: the kernels here compute the
+same expressions in the same order, in IEEE double without fast-math (numba's
+default: no reassociation, no fused multiply-add), so a compiled step returns
+the reference's state bit for bit (``tests/test_kernels.py`` checks it over
+random states). Measured by ``python -m tools.bench``: a plant step costs
+about a quarter of the pure-Python one once the kernel is loaded.
+
+Only the step away from the floor is compiled; a step within reach of the
+floor (its contact model, :mod:`vehicle_sil.floor`) stays on the reference.
+
+Loading: :func:`load` imports numba and the kernels on first use, compiling
+them into numba's on-disk cache (``NUMBA_CACHE_DIR``, set here to
+``~/.cache/quadfl/numba`` unless the user set it, checked writable). It
+returns ``None``, and the plants use the reference, when numba is not
+installed, fails to load, or ``QUADFL_NO_NUMBA=1`` is set. No socket, no
+clock; the cache folder is the only file this module touches.
+"""
+from __future__ import annotations
+
+import os
+
+_loaded = False
+_kernels = None
+
+
+def cache_dir() -> str:
+    """Where numba keeps the compiled kernels (``NUMBA_CACHE_DIR``, or
+    ``~/.cache/quadfl/numba``, or ``XDG_CACHE_HOME/quadfl/numba``)."""
+    d = os.environ.get("NUMBA_CACHE_DIR")
+    if d:
+        return d
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "quadfl", "numba")
+
+
+def _cache_ready() -> bool:
+    d = cache_dir()
+    try:
+        os.makedirs(d, exist_ok=True)
+    except OSError:
+        return False
+    return os.access(d, os.W_OK | os.X_OK)
+
+
+def disabled() -> bool:
+    """``QUADFL_NO_NUMBA`` set to anything but empty or 0."""
+    return os.environ.get("QUADFL_NO_NUMBA", "") not in ("", "0")
+
+
+def load():
+    """The compiled kernels (a namespace with ``ideal_rk4``, ``rotor_rk4``),
+    or ``None`` (numba missing, disabled, or failing: the reference runs)."""
+    global _loaded, _kernels
+    if _loaded:
+        return _kernels
+    _loaded = True
+    if disabled():
+        return None
+    if not _cache_ready():
+        return None     # every process would compile them again (~2 s): the reference instead
+    os.environ.setdefault("NUMBA_CACHE_DIR", cache_dir())
+    try:
+        _kernels = _build()
+    except Exception:  # noqa: BLE001 - numba absent or broken here: the reference path flies the same
+        _kernels = None
+    return _kernels
+
+
+def _build():
+    import types
+
+    from vehicle_sil import plant_numba as nb
+    # one call of each, with the argument types the plants pass (tuples of floats), so
+    # that the compile, or the load from the cache, happens here and not in a flight's tick
+    x = (0.0,) * 6 + (1.0, 0.0, 0.0, 0.0) + (0.0,) * 3
+    nb.ideal_rk4(x + (9.81,), (9.81,) + (0.0,) * 6, (9.81, 0.0), 0.002)
+    nb.rotor_rk4(x + (500.0,) * 4, (500.0,) * 4 + (0.0,) * 3, (9.81,) + (1.0,) * 11, 0.002)
+    return types.SimpleNamespace(ideal_rk4=nb.ideal_rk4, rotor_rk4=nb.rotor_rk4)
+
+
+def main() -> int:
+    """``python -m vehicle_sil.kernels``: compile the kernels into their cache
+    now (the quickstart does, after the install), and say where and how long."""
+    import time
+    t0 = time.perf_counter()
+    k = load()
+    took = time.perf_counter() - t0
+    if k is None:
+        why = "QUADFL_NO_NUMBA is set" if disabled() else \
+            ("the cache folder cannot be written" if not _cache_ready() else "numba did not load")
+        print(f"vehicle_sil.kernels: the plant runs its pure-Python step ({why})")
+    else:
+        print(f"vehicle_sil.kernels: compiled plant step ready in {cache_dir()} ({took:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
