@@ -191,6 +191,7 @@ class VehicleNode:
         self.jitter_us: list[float] = []
         self.wall_start = None
         self.wall_end = None
+        self.blocked_s = 0.0            # wall time lockstep spent blocked on the ground's answers
 
     def _init_mocap(self, mocap) -> None:
         """``sensors.pose_path: mocap``: this process also plays the motion-capture
@@ -579,27 +580,40 @@ class VehicleNode:
                 aw.pop(0)
                 continue
             t0 = time.monotonic()
-            next_check = t0 + min(LIVENESS_PERIOD_S, vp.watchdog_s)
-            while not aw[0][2]:
-                now = time.monotonic()
-                if now >= next_check:
-                    waited = now - t0
-                    alive = self._ground_alive(fresh=True)
-                    why = None
-                    if alive is False:
-                        why = "ground process gone (watchdog)"
-                    elif alive is None and waited >= vp.watchdog_s:
-                        why = f"ground silent for {vp.watchdog_s:g} s (watchdog)"
-                    elif waited >= vp.peer_alive_backstop_s:
-                        why = f"ground alive but silent for {vp.peer_alive_backstop_s:g} s (watchdog backstop)"
-                    if why is not None:
-                        self._lose_ground(why)
-                        return
-                    next_check = now + LIVENESS_PERIOD_S
-                    if waited < vp.watchdog_s:
-                        next_check = min(next_check, t0 + vp.watchdog_s)
-                if self.link.wait(next_check - now):
-                    self._drain(t_us)
+            b0 = time.perf_counter()
+            try:
+                lost = self._block_on_answer(t_us, t0, vp)
+            finally:
+                self.blocked_s += time.perf_counter() - b0
+            if lost:
+                return
+
+    def _block_on_answer(self, t_us: int, t0: float, vp) -> bool:
+        """Block until the first awaited answer has come (False), or the ground
+        is lost (True; :meth:`_wait_answers`)."""
+        aw = self.awaiting
+        next_check = t0 + min(LIVENESS_PERIOD_S, vp.watchdog_s)
+        while not aw[0][2]:
+            now = time.monotonic()
+            if now >= next_check:
+                waited = now - t0
+                alive = self._ground_alive(fresh=True)
+                why = None
+                if alive is False:
+                    why = "ground process gone (watchdog)"
+                elif alive is None and waited >= vp.watchdog_s:
+                    why = f"ground silent for {vp.watchdog_s:g} s (watchdog)"
+                elif waited >= vp.peer_alive_backstop_s:
+                    why = f"ground alive but silent for {vp.peer_alive_backstop_s:g} s (watchdog backstop)"
+                if why is not None:
+                    self._lose_ground(why)
+                    return True
+                next_check = now + LIVENESS_PERIOD_S
+                if waited < vp.watchdog_s:
+                    next_check = min(next_check, t0 + vp.watchdog_s)
+            if self.link.wait(next_check - now):
+                self._drain(t_us)
+        return False
 
     def _lose_ground(self, why: str) -> None:
         """The lockstep watchdog: the ground is lost; failsafe, and stop waiting."""
@@ -879,6 +893,10 @@ class VehicleNode:
         sim = self.t_us * 1e-6
         out = {
             "clock": self.clock, "sim_s": sim, "wall_s": wall, "plant_kernel": self.plant_kernel,
+            # lockstep: the wall time blocked on the ground's answers; the rest is the vehicle's own
+            "blocked_on_ground_s": self.blocked_s,
+            "busy_us_per_tick": ((wall - self.blocked_s) / (self.t_us // self.tick_us) * 1e6
+                                 if self.t_us >= self.tick_us else None),
             "speed": sim / wall if wall > 0 else None,
             "ticks": self.t_us // self.tick_us,
             "counters": {**{k: v for k, v in self.c.__dict__.items() if k != "by_type"},
