@@ -18,6 +18,9 @@ else runs on it). Four parts, all measured in one run:
    our messages and of ODOMETRY.
 4b. the minimum-snap planner (``offboard/minsnap.py``): planning 5, 20 and 100
    waypoints with allocated, scaled times, and one ``sample(t)``.
+5. ISSGPR per sample, and the ground per pose while learning in a weave;
+8. issue 15's targets, each figure the median of three flights next to its
+   target (``tools/bench_targets.py``; ``--quick``: one short flight each).
 
 Micro-benchmarks use ``timeit.repeat`` and quote the median over the repeats of
 the time per call (``number`` is chosen so that one repeat takes about
@@ -714,6 +717,9 @@ def main(argv=None) -> int:
     fig = run(args.quick)
     print_report(fig)
     fig["learner"] = bench_learner(args.quick)
+    from tools import bench_targets
+    fig["targets"] = bench_targets.measure(1 if args.quick else 3, args.quick)
+    bench_targets.report(fig["targets"])
     if args.reject:
         from tools import bench_reject
         print("\n6. hostile packets rejected while holding the loop (tools/bench_reject.py)")
