@@ -86,3 +86,26 @@ def test_an_unusable_cache_folder_is_not_relied_on(tmp_path):
     env.pop("QUADFL_NO_NUMBA", None)
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, env=env)
     assert r.stdout.strip() == "True" and not r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("yaw_first", [True, False])
+def test_compiled_mixer_is_the_reference_bit_for_bit(k, yaw_first):
+    """Thrust and speed commands and the saturation flag, across hover,
+    yaw saturation, rotors clipped at 0 and at their maximum."""
+    from dataclasses import replace
+
+    from vehicle_sil.dynamics import Mixer
+    veh = load_config("hover", {"plant": "rotors"}).vehicle
+    mixer = Mixer(replace(veh, yaw_first_desaturation=yaw_first))
+    flat = mixer.flat()
+    rng = random.Random(11)
+    seen_sat = 0
+    for _ in range(20000):
+        u = rng.choice([rng.uniform(-5, 60), 9.81 + rng.uniform(-1, 1)])
+        a = tuple(rng.choice([rng.uniform(-400, 400), rng.uniform(-5, 5), 0.0]) for _ in range(3))
+        w = tuple(rng.uniform(-20, 20) for _ in range(3))
+        f, sat = mixer.thrusts(u, *a, *w)
+        got = k.mix(u, *a, *w, flat)
+        assert got == (*f, *mixer.speeds(f), sat)
+        seen_sat += sat
+    assert 1000 < seen_sat < 19000          # both branches were exercised

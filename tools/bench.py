@@ -229,14 +229,20 @@ def bench_vehicle(timer: Timer) -> dict:
     # plant step: alternate the sign of alpha so the state stays near hover
     alpha_p, alpha_n = (0.3, -0.2, 0.1), (-0.3, 0.2, -0.1)
     f_ext = (0.0, 0.0, 0.0)
+    from vehicle_sil import kernels
+    k = kernels.load()          # the compiled step the vehicle flies with (None: the reference)
+    res["plant_kernel"] = "numba" if k is not None else "python"
     for name in ("ideal", "rotors"):
-        plant = make_plant(load_config("hover", {"plant": name}))
-        step = plant.step
+        for compiled in (False, True):
+            plant = make_plant(load_config("hover", {"plant": name}))
+            if compiled and not plant.use_kernels(k):
+                continue
+            step = plant.step
 
-        def two_steps(step=step):
-            step(dt, g, alpha_p, f_ext)
-            step(dt, g, alpha_n, f_ext)
-        res[f"plant_{name}"] = timer(two_steps, calls_per_fn=2)
+            def two_steps(step=step):
+                step(dt, g, alpha_p, f_ext)
+                step(dt, g, alpha_n, f_ext)
+            res[f"plant_{name}" + ("_compiled" if compiled else "")] = timer(two_steps, calls_per_fn=2)
 
     # SIM_TRUTH construct + pack, as the loop does it every tick
     mod = md.dialect()
@@ -274,6 +280,7 @@ def bench_vehicle(timer: Timer) -> dict:
             c = load_config("hover", {"plant": name})
             for with_log in (False, True):
                 pl = make_plant(c)
+                pl.use_kernels(k)       # as in flight
                 noise = NoiseBlock(np.random.default_rng(1), [3e-3] * 3 + [5e-4] * 3)
                 dist = make_disturbance(c)
                 tlog = TlogWriter(Path(tmp) / f"{name}{int(with_log)}.tlog")
@@ -573,15 +580,18 @@ def print_report(fig: dict) -> None:
     print(f"\n2. onboard, per call (law period {per:.0f} us)")
     rows = [("fl_step, tau_u None", v["law_tau_none"]),
             ("fl_step, tau_u 10 (delay model)", v["law_tau_10"]),
-            ("plant step, ideal", v["plant_ideal"]),
-            ("plant step, rotors", v["plant_rotors"]),
+            ("plant step, ideal (pure Python)", v["plant_ideal"]),
+            ("plant step, rotors (pure Python)", v["plant_rotors"]),
+            *((("plant step, ideal (numba)", v["plant_ideal_compiled"]),
+               ("plant step, rotors (numba)", v["plant_rotors_compiled"])) if "plant_ideal_compiled" in v else ()),
             ("SIM_TRUTH new + pack", v["sim_truth_new_pack"]),
             (f"pose sample + 2 packs (every {v['pose_div']} ticks)", v["pose_sample"])]
     for label, r in rows:
         print(f"   {label:40s} {_us(r)}  {100 * r['median_us'] / per:5.2f} % of period  {_fmt_spread(r)}")
-    print("   vehicle tick (law + plant + SIM_TRUTH pack):")
+    print(f"   vehicle tick (law + plant + SIM_TRUTH pack), plant step: {v.get('plant_kernel', 'python')}:")
     for name in ("ideal", "rotors"):
-        parts = v["law_tau_none"]["median_us"] + v[f"plant_{name}"]["median_us"] + v["sim_truth_new_pack"]["median_us"]
+        plant_key = f"plant_{name}_compiled" if f"plant_{name}_compiled" in v else f"plant_{name}"
+        parts = v["law_tau_none"]["median_us"] + v[plant_key]["median_us"] + v["sim_truth_new_pack"]["median_us"]
         amort = v["pose_sample"]["median_us"] / v["pose_div"]
         cl = v[f"tick_{name}"]["median_us"]
         cll = v[f"tick_{name}_log"]["median_us"]

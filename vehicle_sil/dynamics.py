@@ -575,6 +575,13 @@ class Mixer:
                 sat = True
         return tuple(f), sat
 
+    def flat(self) -> tuple:
+        """The constants as one flat tuple of floats, for the compiled mixer
+        (vehicle_sil/plant_numba.py ``mix``): mass, J, the allocation inverse
+        row by row, f_max, 1/k_f, w_max, yaw-first (1.0 or 0.0)."""
+        return (self.mass, *self.J, *(c for row in self.M for c in row), self.f_max, self.inv_k_f,
+                self.w_max, 1.0 if self.yaw_first else 0.0)
+
     def speeds(self, f: Sequence[float]) -> tuple:
         """Rotor speed commands ``sqrt(f_i / k_f)`` (rad/s), at most ``w_max``."""
         ik = self.inv_k_f
@@ -612,7 +619,7 @@ class RotorPlant(_RigidBody):
     """
 
     __slots__ = ("_params", "_mixer", "_k_f",
-                 "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_omega_mix", "_fparams")
+                 "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_omega_mix", "_fparams", "_mix", "_mix_flat")
     _KERNEL_NAME = "rotor_rk4"
 
     def __init__(self, vehicle, gravity: float,
@@ -640,12 +647,22 @@ class RotorPlant(_RigidBody):
         self._achieved_u = 4.0 * f_h / m
         self._omega_mix = _ZERO3
         self._rk4 = _rotor_rk4_ref
+        self._mix = None                # the compiled mixer, once use_kernels has swapped it in
+        self._mix_flat = None
         self._sense_floor()
 
     @property
     def params(self) -> tuple:
         """The constants tuple :func:`rotor_derivative` takes."""
         return self._params
+
+    def use_kernels(self, kernels) -> bool:
+        """The compiled RK4 step and the compiled mixer (:class:`_RigidBody`)."""
+        if not super().use_kernels(kernels):
+            return False
+        self._mix = kernels.mix
+        self._mix_flat = self._mixer.flat()
+        return True
 
     @property
     def mixer(self) -> Mixer:
@@ -677,10 +694,17 @@ class RotorPlant(_RigidBody):
         if not dt > 0.0:
             raise ValueError(f"dt must be positive, got {dt!r}")
         x = self._x
-        mixer = self._mixer
-        f, sat = mixer.thrusts(float(u_cmd) * self._thrust_gain, float(alpha_b[0]), float(alpha_b[1]),
-                               float(alpha_b[2]), x[10], x[11], x[12])
-        w_cmd = mixer.speeds(f)
+        if self._mix is not None:
+            r = self._mix(float(u_cmd) * self._thrust_gain, float(alpha_b[0]), float(alpha_b[1]),
+                          float(alpha_b[2]), x[10], x[11], x[12], self._mix_flat)
+            f = r[0:4]
+            w_cmd = r[4:8]
+            sat = r[8]
+        else:
+            mixer = self._mixer
+            f, sat = mixer.thrusts(float(u_cmd) * self._thrust_gain, float(alpha_b[0]), float(alpha_b[1]),
+                                   float(alpha_b[2]), x[10], x[11], x[12])
+            w_cmd = mixer.speeds(f)
         fx, fy, fz = float(f_ext_w[0]), float(f_ext_w[1]), float(f_ext_w[2])
         im = self._inv_mass
         cmd = w_cmd + (fx * im, fy * im, fz * im)

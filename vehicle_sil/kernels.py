@@ -52,7 +52,7 @@ def disabled() -> bool:
 
 
 def load():
-    """The compiled kernels (a namespace with ``ideal_rk4``, ``rotor_rk4``),
+    """The compiled kernels (a namespace with ``ideal_rk4``, ``rotor_rk4``, ``mix``),
     or ``None`` (numba missing, disabled, or failing: the reference runs)."""
     global _loaded, _kernels
     if _loaded:
@@ -79,7 +79,8 @@ def _build():
     x = (0.0,) * 6 + (1.0, 0.0, 0.0, 0.0) + (0.0,) * 3
     nb.ideal_rk4(x + (9.81,), (9.81,) + (0.0,) * 6, (9.81, 0.0), 0.002)
     nb.rotor_rk4(x + (500.0,) * 4, (500.0,) * 4 + (0.0,) * 3, (9.81,) + (1.0,) * 11, 0.002)
-    return types.SimpleNamespace(ideal_rk4=nb.ideal_rk4, rotor_rk4=nb.rotor_rk4)
+    nb.mix(9.81, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, (1.0,) * 24)
+    return types.SimpleNamespace(ideal_rk4=nb.ideal_rk4, rotor_rk4=nb.rotor_rk4, mix=nb.mix)
 
 
 def main() -> int:

@@ -135,3 +135,77 @@ def rotor_rk4(x, cmd, params, dt):
     y = _combine(x0, k1, k2, k3, k4, dt)
     return (y[0], y[1], y[2], y[3], y[4], y[5], y[6], y[7], y[8], y[9], y[10], y[11], y[12], y[13],
             y[14], y[15], y[16])
+
+
+@njit(cache=True, nogil=True)
+def mix(u_cmd, ax, ay, az, wx, wy, wz, mp):
+    """dynamics.Mixer.thrusts then Mixer.speeds, in one call: ``mp`` is
+    ``Mixer.flat()``. Returns ``(f_0..f_3, w_cmd_0..w_cmd_3, saturated)``."""
+    mass, jx, jy, jz = mp[0], mp[1], mp[2], mp[3]
+    m00, m01, m02, m03 = mp[4], mp[5], mp[6], mp[7]
+    m10, m11, m12, m13 = mp[8], mp[9], mp[10], mp[11]
+    m20, m21, m22, m23 = mp[12], mp[13], mp[14], mp[15]
+    m30, m31, m32, m33 = mp[16], mp[17], mp[18], mp[19]
+    fm, ik, wm, yaw_first = mp[20], mp[21], mp[22], mp[23]
+    T = mass * u_cmd
+    tx = jx * ax + (jz - jy) * wy * wz
+    ty = jy * ay + (jx - jz) * wz * wx
+    tz = jz * az + (jy - jx) * wx * wy
+    b0 = m00 * T + m01 * tx + m02 * ty
+    b1 = m10 * T + m11 * tx + m12 * ty
+    b2 = m20 * T + m21 * tx + m22 * ty
+    b3 = m30 * T + m31 * tx + m32 * ty
+    y0, y1, y2, y3 = m03 * tz, m13 * tz, m23 * tz, m33 * tz
+    sat = False
+    if yaw_first != 0.0:
+        if 0.0 <= b0 <= fm and 0.0 <= b1 <= fm and 0.0 <= b2 <= fm and 0.0 <= b3 <= fm:
+            s = 1.0
+            bs = (b0, b1, b2, b3)
+            ys = (y0, y1, y2, y3)
+            for i in range(4):
+                b = bs[i]
+                y = ys[i]
+                if y > 0.0:
+                    lim = (fm - b) / y
+                elif y < 0.0:
+                    lim = -b / y
+                else:
+                    continue
+                if lim < s:
+                    s = lim
+            if s < 1.0:
+                sat = True
+                y0, y1, y2, y3 = s * y0, s * y1, s * y2, s * y3
+        elif tz != 0.0:
+            sat = True
+            y0 = 0.0
+            y1 = 0.0
+            y2 = 0.0
+            y3 = 0.0
+    f0, f1, f2, f3 = b0 + y0, b1 + y1, b2 + y2, b3 + y3
+    if f0 < 0.0:
+        f0 = 0.0
+        sat = True
+    elif f0 > fm:
+        f0 = fm
+        sat = True
+    if f1 < 0.0:
+        f1 = 0.0
+        sat = True
+    elif f1 > fm:
+        f1 = fm
+        sat = True
+    if f2 < 0.0:
+        f2 = 0.0
+        sat = True
+    elif f2 > fm:
+        f2 = fm
+        sat = True
+    if f3 < 0.0:
+        f3 = 0.0
+        sat = True
+    elif f3 > fm:
+        f3 = fm
+        sat = True
+    return (f0, f1, f2, f3, min(math.sqrt(f0 * ik), wm), min(math.sqrt(f1 * ik), wm),
+            min(math.sqrt(f2 * ik), wm), min(math.sqrt(f3 * ik), wm), sat)
