@@ -225,12 +225,12 @@ def bench_vehicle(timer: Timer) -> dict:
     res: dict = {"period_us": period_us}
     res["law_tau_none"] = timer(lambda: fl_step(st, omega, R, s_ff, yaw_ref, P, None))
     res["law_tau_10"] = timer(lambda: fl_step(st_tau, omega, R, s_ff, yaw_ref, P_tau, None))
+    from vehicle_sil import kernels
+    k = kernels.load()          # the compiled plant step the vehicle flies with (None: the reference)
 
     # plant step: alternate the sign of alpha so the state stays near hover
     alpha_p, alpha_n = (0.3, -0.2, 0.1), (-0.3, 0.2, -0.1)
     f_ext = (0.0, 0.0, 0.0)
-    from vehicle_sil import kernels
-    k = kernels.load()          # the compiled step the vehicle flies with (None: the reference)
     res["plant_kernel"] = "numba" if k is not None else "python"
     for name in ("ideal", "rotors"):
         for compiled in (False, True):

@@ -145,6 +145,7 @@ class VehicleNode:
         self.P = law_params(c, self.dt)
         self.plant = make_plant(cfg)
         self.plant_kernel = "python"
+        self.kernel_load_s = 0.0
         self.disturbance = make_disturbance(cfg)
         try:
             self.uplink, self.downlink = links_from_config(cfg)
@@ -715,7 +716,9 @@ class VehicleNode:
             # the compiled plant step, loaded while the ground starts (its hello waits in
             # the socket): about 0.7 s from numba's cache, which would otherwise add to
             # the flight's start (vehicle_sil/kernels.py)
+            k0 = time.perf_counter()
             self.plant_kernel = "numba" if self.plant.use_kernels(kernels.load()) else "python"
+            self.kernel_load_s = time.perf_counter() - k0
             if not self.replaying:
                 self.handshake()
             # Move everything alive now (the 1.8 MB generated dialect above all) out of
@@ -893,6 +896,7 @@ class VehicleNode:
         sim = self.t_us * 1e-6
         out = {
             "clock": self.clock, "sim_s": sim, "wall_s": wall, "plant_kernel": self.plant_kernel,
+            "kernel_load_s": self.kernel_load_s,
             # lockstep: the wall time blocked on the ground's answers; the rest is the vehicle's own
             "blocked_on_ground_s": self.blocked_s,
             "busy_us_per_tick": ((wall - self.blocked_s) / (self.t_us // self.tick_us) * 1e6
