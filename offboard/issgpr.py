@@ -43,20 +43,62 @@ updates), and after thousands of samples ``R_^T R_`` matches the batch ``A``
 to ~1e-14 relative, and ``W_`` a batch ``numpy.linalg.solve`` to about
 ``cond(A) * 1e-16`` (1e-14 at cond 1e3, 3e-8 at cond 3e9), the accuracy of any
 backward-stable solver (see the tests).
-``W_`` is then ``R^{-1} R^{-T} b`` by two triangular solves per output, O(N^2).
-Each sample costs O(N^2) and no sample is ever revisited or stored.
+
+Weights by recursive least squares: ``W`` solves ``A W = b``; after the sample
+``A' = A + phi phi^T``, ``b' = b + phi y^T``, so ``A' W' = A' W + phi (y^T - phi^T W)``::
+
+    W' = W + k e^T,   e = y - W^T phi (the prior error),   k = A'^{-1} phi
+    k = A^{-1} phi / (1 + phi^T A^{-1} phi) = R^{-1} w / (1 + w^T w) = R^{-1} w / d_{2N-1}
+
+(the Sherman-Morrison identity applied to the one vector ``phi``, with the
+factor itself: no inverse is carried from sample to sample, so what is said
+above of ``P`` does not apply; ``w`` is the one of the Cholesky update and
+``d_{2N-1} = 1 + w^T w >= 1``, no cancellation). That is one triangular solve
+with the factor before its update (``R^{-1} w``) on top of the one the factor
+update needs (``R^{-T} phi``), where solving ``R^T R W' = b'`` afresh took two
+per output column (six): 2 solves a sample instead of 7. ``b_`` is still kept,
+for the record, the tests and :meth:`ISSGPR.solve_weights`. The recursion does
+not drift: an error in ``W`` is multiplied by ``I - k phi^T = A'^{-1} A`` at
+each sample, a contraction in the ``A`` norm. After 10000 samples ``W_`` is
+closer to a batch ``numpy.linalg.solve`` than the fresh solve from ``b`` was
+(4e-15 against 5e-14 relative at cond(A) = 30, 9e-15 against 1e-13 at 230,
+1.6e-11 against 1.1e-10 at 1e6), and differs from the fresh solve's ``W_`` by
+6e-14, 1.3e-13 and 1.4e-10 there (largest difference over largest entry; the
+only numbers this change moved: ``R_`` and ``b_`` are bit for bit those of the
+fresh-solve code). Each sample costs O(N^2) and no
+sample is ever revisited or stored.
+
+Compiled kernels
+----------------
+With numba installed, one sample's update, ``predict`` at one input and
+:meth:`ISSGPR.chain_pv` run as compiled loops (offboard/_issgpr_numba.py: the
+same formulas, one pass over the triangle of ``R`` for the update). The numpy
+code below is the reference and the fallback: it runs when numba is missing or
+fails to load, with ``QUADFL_NO_NUMBA=1`` in the environment, or with
+``offboard.issgpr.USE_NUMBA = False``. The two differ only in the order of the
+sums inside dot products and triangular solves: a few units in the last place
+per sample; after thousands of samples ``W_`` differs by <= 2e-15 relative at
+cond(A) <= 1e3 and 1.4e-13 at 5e5, ``f`` and its derivatives by <= 2e-15
+(tests/test_issgpr_kernels.py). numba is imported when the first model is made (not when
+this module is), and its compiled code is cached (:func:`kernel_info`).
 
 Frames and units: with the paper's features (``features_pv``) the inputs are
 position ``p_w`` [m] and velocity ``v_w`` [m/s] in the world ENU frame, and the
 outputs are the acceleration error ``f_e`` [m/s^2], world ENU, one column per
 axis. Length scales carry the units of their input dimension.
 
-Pure numpy/scipy; no sockets, no clocks; files only in ``save``/``load``.
+Pure numpy/scipy (numba optional); no sockets; the one clock times loading the
+kernels (:func:`kernel_info`); files only in ``save``/``load`` (and numba's
+cache of compiled code).
 """
 from __future__ import annotations
 
 import math
 import numbers
+import os
+import sys
+import tempfile
+import time
 import zipfile
 from collections.abc import Sequence
 
@@ -69,7 +111,110 @@ FORMAT_NAME = "quadfl.offboard.issgpr"
 FORMAT_VERSION = 1
 
 __all__ = ["ISSGPR", "Jet", "features_pv", "features_pv_yaw", "feature_rates_pv", "feature_rates_pv_yaw",
-           "training_target", "FORMAT_VERSION"]
+           "training_target", "FORMAT_VERSION", "USE_NUMBA", "kernel_info"]
+
+
+# ---------------------------------------------------------- numba kernels ---
+
+USE_NUMBA: bool | None = None
+"""None (the default): the compiled kernels if numba loads and the environment
+had no ``QUADFL_NO_NUMBA=1`` (other than empty or 0) when this module was
+imported; False: always the numpy reference; True: the kernels if numba loads,
+whatever the environment. Read at every call, so a test can switch it
+(``monkeypatch.setattr(issgpr, "USE_NUMBA", False)``)."""
+
+_ENV_NO_NUMBA = os.environ.get("QUADFL_NO_NUMBA", "") not in ("", "0")
+
+_KERNELS = None                 # None: not tried yet; {}: tried and failed; else name -> compiled function
+_INFO: dict = {}
+
+
+def _writable(folder: str) -> bool:
+    """Whether ``folder`` exists or can be made, and a file can be written in it
+    (numba's own test: ``os.access`` is not enough on read-only mounts)."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+        return True
+    except OSError:
+        return False
+
+
+def _cache_dir() -> str | None:
+    """The folder for numba's cache, chosen before numba is imported:
+    ``NUMBA_CACHE_DIR`` if the environment sets it (and it is writable);
+    numba's default next to the source (``offboard/__pycache__``) if writable;
+    else ``$XDG_CACHE_HOME/quadfl/numba`` (``~/.cache``), else one under the
+    temporary folder, set as ``NUMBA_CACHE_DIR``. None: nowhere writable, so no
+    cache (each process compiles again)."""
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    if env:
+        return env if _writable(env) else None
+    here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
+    if _writable(here):
+        return here
+    user = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    for folder in (os.path.join(user, "quadfl", "numba"),
+                   os.path.join(tempfile.gettempdir(), f"quadfl-numba-{uid}")):
+        if _writable(folder):
+            os.environ["NUMBA_CACHE_DIR"] = folder
+            if "numba" in sys.modules:          # numba read its config already: tell it too
+                sys.modules["numba"].config.CACHE_DIR = folder
+            return folder
+    return None
+
+
+def _load_kernels() -> dict:
+    """Import numba, compile (or load from the cache) the kernels of
+    offboard/_issgpr_numba.py; ``{}`` if numba is missing or anything fails
+    (the numpy reference then runs, silently; :func:`kernel_info` says why)."""
+    info = {"backend": "numpy", "reason": None, "cache_dir": None, "import_s": None, "build_s": None,
+            "from_cache": 0}
+    t0 = time.perf_counter()
+    try:
+        cache = _cache_dir()
+        info["cache_dir"] = cache
+        import numba  # timed apart from the build
+        t1 = time.perf_counter()
+        info["import_s"] = t1 - t0
+        from offboard import _issgpr_numba
+        kernels = _issgpr_numba.build(cache=cache is not None)
+        info["build_s"] = time.perf_counter() - t1
+        info["backend"] = f"numba {numba.__version__}"
+        info["from_cache"] = sum(1 for f in kernels.values() if sum(f.stats.cache_hits.values()))
+    except Exception as exc:  # noqa: BLE001 -- missing, broken install, LLVM failure: the numpy path
+        info["reason"] = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        kernels = {}
+    _INFO.clear()
+    _INFO.update(info)
+    return kernels
+
+
+def _kernels() -> dict | None:
+    """The compiled kernels, or None for the numpy reference (:data:`USE_NUMBA`)."""
+    global _KERNELS
+    use = USE_NUMBA
+    if use is False or (use is None and _ENV_NO_NUMBA):
+        return None
+    if _KERNELS is None:
+        _KERNELS = _load_kernels()
+    return _KERNELS or None
+
+
+def kernel_info() -> dict:
+    """Which path runs and what loading it cost: ``backend`` ("numba X.Y" or
+    "numpy"), ``reason`` (why numpy, if numba failed), ``cache_dir`` (None: no
+    cache), ``import_s`` (importing numba) and ``build_s`` (compiling the
+    kernels, or loading them from the cache), in seconds, and ``from_cache``
+    (how many of the kernels the cache served). Loads the kernels if
+    no model has yet; with ``QUADFL_NO_NUMBA=1`` or ``USE_NUMBA = False``:
+    backend "numpy" and the reason."""
+    if _kernels() is None and not _INFO.get("reason"):
+        return {"backend": "numpy", "reason": "QUADFL_NO_NUMBA=1 or USE_NUMBA = False", "cache_dir": None,
+                "import_s": None, "build_s": None, "from_cache": 0}
+    return dict(_INFO)
 
 
 # ------------------------------------------------------------ validation ---
@@ -128,7 +273,7 @@ class ISSGPR:
     b_ : ndarray, shape (2N, n_outputs)
         ``sum phi y^T``.
     W_ : ndarray, shape (2N, n_outputs)
-        Weights, ``A^{-1} b``.
+        Weights, ``A^{-1} b``; updated in place.
     n_samples_ : int
         Accepted samples folded in.
     n_rejected_ : int
@@ -180,6 +325,10 @@ class ISSGPR:
         self.n_rejected_ = 0
         self._scale = self.sigma_f / math.sqrt(n)
         self._work = None
+        # the compiled kernels' scratch (not state: every call overwrites what it uses)
+        self._kwork = np.empty((6, max(2 * n, m)))
+        self._kcs = np.empty((3, n))
+        _kernels()                      # numba loads with the first model, not at its first sample
         return self
 
     # ---------------------------------------------------------- features ---
@@ -203,8 +352,8 @@ class ISSGPR:
     def update(self, xi, y):
         """Fold in one sample ``(xi, y)`` or a batch, in O(N^2) per sample.
 
-        Rank-one update of the Cholesky factor ``R_`` (module docstring), then
-        ``W_ = R^{-1} R^{-T} b_`` by two triangular solves.
+        Rank-one update of the Cholesky factor ``R_`` and the recursive
+        least-squares step ``W_ += k e^T`` (module docstring), both in place.
 
         Parameters
         ----------
@@ -238,14 +387,25 @@ class ISSGPR:
         return self.reset().partial_fit(X, Y)
 
     def _update_one(self, xi: np.ndarray, y: np.ndarray) -> bool:
+        k = _kernels()
+        if k is not None:
+            # the same steps, compiled (offboard/_issgpr_numba.py); it checks finiteness first
+            if k["update_one"](self.Omega_, self._scale, xi, y, self.R_, self.b_, self.W_, self._kwork):
+                self.n_samples_ += 1
+                return True
+            self.n_rejected_ += 1
+            return False
         if not (np.isfinite(xi).all() and np.isfinite(y).all()):
             self.n_rejected_ += 1
             return False
         s = self.Omega_ @ xi
         phi = self._scale * np.concatenate((np.cos(s), np.sin(s)))
         R = self.R_
-        # w = R^{-T} phi, so that A + phi phi^T = R^T (I + w w^T) R.
+        e = y - phi @ self.W_                       # prior error of the sample
+        # w = R^{-T} phi, so that A + phi phi^T = R^T (I + w w^T) R; v = R^{-1} w = A^{-1} phi
+        # (with the factor before the update).
         w = _solve_rt(R, phi)
+        v = _solve_r(R, w)
         d = 1.0 + np.cumsum(w * w)                  # d_j; d_{-1} = 1
         d_prev = np.empty_like(d)
         d_prev[0] = 1.0
@@ -259,8 +419,9 @@ class ISSGPR:
         C *= (w / np.sqrt(d * d_prev))[:, None]
         R *= np.sqrt(d_prev / d)[:, None]
         R += C
+        # W' = W + k e^T with the gain k = A'^{-1} phi = v / (1 + w^T w) (module docstring)
+        self.W_ += np.outer(v / d[-1], e)
         self.b_ += np.outer(phi, y)
-        self.W_ = self._solve_weights(R, self.b_)
         self.n_samples_ += 1
         return True
 
@@ -271,17 +432,19 @@ class ISSGPR:
             self._work = np.empty_like(self.R_)
         return self._work
 
-    @staticmethod
-    def _solve_weights(R: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """``W = R^{-1} R^{-T} b``, one output column at a time.
+    def solve_weights(self) -> np.ndarray:
+        """``W = R^{-1} R^{-T} b_`` solved afresh from the factor (two triangular
+        solves per output column), what ``W_`` tracks sample by sample; for checks.
 
         Per column (BLAS level 2, ``trsv``) rather than one multi-column solve
         (level 3, ``trsm``): OpenBLAS runs ``trsm`` multi-threaded, and with the
         cores busy (the vehicle process, other work) its threads wait on each
         other. Measured on a 2-core machine with both cores busy, N = 100: a
-        whole ``update`` took ~17 ms with two ``trsm`` calls (~2.6 ms each) and
-        ~0.6 ms with six ``trsv`` calls; unloaded, the two are about equal.
+        whole ``update`` (when it solved afresh each sample) took ~17 ms with
+        two ``trsm`` calls (~2.6 ms each) and ~0.6 ms with six ``trsv`` calls;
+        unloaded, the two are about equal.
         """
+        R, b = self.R_, self.b_
         W = np.empty_like(b)
         for k in range(b.shape[1]):
             W[:, k] = _solve_r(R, _solve_rt(R, b[:, k]))
@@ -316,14 +479,23 @@ class ISSGPR:
             ``xi_ddot``. Units: those of ``y`` (m/s^2, m/s^3, m/s^4 for ``f_e``).
         """
         xi = self._check_xi(xi)
+        if xi_dot is None and xi_ddot is not None:
+            raise ValueError("predict: xi_ddot needs xi_dot (f_ddot = J xi_ddot + xi_dot^T H xi_dot)")
+        if xi.ndim == 1:
+            k = _kernels()
+            if k is not None:
+                xd = xi if xi_dot is None else self._check_xi(xi_dot, xi.shape, "xi_dot")
+                xdd = xd if xi_ddot is None else self._check_xi(xi_ddot, xi.shape, "xi_ddot")
+                order = 0 if xi_dot is None else (1 if xi_ddot is None else 2)
+                out = np.empty((3, self.n_outputs))
+                k["predict_one"](self.Omega_, self._scale, self.W_, xi, xd, xdd, order, out)
+                return out[0], (out[1] if order >= 1 else None), (out[2] if order >= 2 else None)
         W = self.W_
         s = xi @ self.Omega_.T
         c, sn = np.cos(s), np.sin(s)
         a = self._scale
         f = a * (np.concatenate((c, sn), axis=-1) @ W)
         if xi_dot is None:
-            if xi_ddot is not None:
-                raise ValueError("predict: xi_ddot needs xi_dot (f_ddot = J xi_ddot + xi_dot^T H xi_dot)")
             return f, None, None
         r1 = self._check_xi(xi_dot, xi.shape, "xi_dot") @ self.Omega_.T
         f_dot = a * (np.concatenate((-sn * r1, c * r1), axis=-1) @ W)
@@ -340,8 +512,55 @@ class ISSGPR:
         ``xi_ddot`` depends on ``f_dot`` (the ground: ``a = u z + g + f``,
         ``j = u_dot z + u z_dot + f_dot``): ``j = model.jet(xi)``, then ``j.f``,
         ``j.rate(xi_dot)``, ``j.accel(xi_ddot)``. Same numbers as ``predict``
-        with the same arguments, a third of its cost when chained."""
+        with the same arguments, a third of its cost when chained. For inputs
+        that begin with ``(p, v)`` :meth:`chain_pv` does that chain in one call
+        (compiled, with numba); this is its numpy reference."""
         return Jet(self, self._check_xi(xi, (self.n_inputs,)))
+
+    def chain_pv(self, xi, xi_dot0, xi_ddot0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``f``, ``f_dot``, ``f_ddot`` at one input whose derivatives depend on
+        ``f`` itself, as the ground's do: for inputs that begin with ``(p, v)``
+        (``features_pv``, ``features_pv_yaw``) and 3 outputs, ``xi_dot = (v, a,
+        ...)`` and ``xi_ddot = (a, j, ...)`` with ``a = a0 + f`` (eq. ``eq:acc``)
+        and ``j = j0 + f_dot`` (eq. ``eq:jerk``). The caller passes what does
+        not depend on ``f``: ``xi_dot0 = (v, a0, ...)``, ``xi_ddot0 = (a0, j0,
+        ...)``; then, in order,
+
+            f      = f(xi)
+            xi_dot = xi_dot0 + (0, f, 0...),       f_dot  = J xi_dot                        (eq:modd1)
+            xi_ddot = xi_ddot0 + (f, f_dot, 0...), f_ddot = J xi_ddot + xi_dot^T H xi_dot   (eq:modd2)
+
+        The numbers of ``jet(xi)`` with ``rate`` and ``accel`` so chained (the
+        numpy reference computes exactly that), in one compiled call when the
+        kernels are loaded. ``xi_dot0`` and ``xi_ddot0`` are not modified.
+
+        Parameters
+        ----------
+        xi, xi_dot0, xi_ddot0 : array_like, shape (d,), d >= 6
+
+        Returns
+        -------
+        f, f_dot, f_ddot : ndarray, shape (3,)
+        """
+        d = self.n_inputs
+        if self.n_outputs != 3 or d < 6:
+            raise ValueError(f"chain_pv needs 3 outputs and inputs beginning with (p, v) (d >= 6); "
+                             f"this model has {self.n_outputs} outputs and d = {d}")
+        xi = self._check_xi(xi, (d,))
+        xd = np.array(self._check_xi(xi_dot0, (d,), "xi_dot0"))          # copies: completed below
+        xdd = np.array(self._check_xi(xi_ddot0, (d,), "xi_ddot0"))
+        k = _kernels()
+        if k is not None:
+            out = np.empty((3, 3))
+            k["chain_pv"](self.Omega_, self._scale, self.W_, xi, xd, xdd, self._kcs, out)
+            return out[0], out[1], out[2]
+        jet = Jet(self, xi)
+        f = jet.f
+        xd[3:6] += f
+        f_dot = jet.rate(xd)
+        xdd[0:3] += f
+        xdd[3:6] += f_dot
+        return f, f_dot, jet.accel(xdd)
 
     def jacobian(self, xi) -> np.ndarray:
         """``d f / d xi`` (eq. ``eq:modd1``, times ``sigma_f``).
