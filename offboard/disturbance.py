@@ -16,13 +16,14 @@ learner's ``save``/``load``.
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 
-from offboard.issgpr import ISSGPR, feature_rates_pv_yaw, features_pv, features_pv_yaw
+from offboard.issgpr import ISSGPR, features_pv, features_pv_yaw
 
 _Z3 = np.zeros(3)
 
@@ -70,11 +71,19 @@ class ZeroDisturbance:
         return _Z3, _Z3, _Z3
 
 
+def _rot_rows(q) -> tuple:
+    """The rows of the body to world rotation of the unit quaternion ``q = (w,
+    x, y, z)``, as Python floats (the same IEEE operations as on numpy scalars,
+    at a fraction of their cost)."""
+    w, x, y, z = np.asarray(q, float).tolist()
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
 def _rot(q) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    """Body to world rotation (3, 3) of the unit quaternion ``q = (w, x, y, z)``."""
+    return np.array(_rot_rows(q))
 
 
 def heading_rate(R: np.ndarray, omega_b) -> float:
@@ -134,6 +143,7 @@ class LearnedDisturbance:
                              f"but learner.features = {L.features} needs {d}")
         self.dT = L.dT
         self.g = np.array([0.0, 0.0, -gravity])
+        self._g = (0.0, 0.0, -float(gravity))
         self.dynamics = dynamics
         self.hist: deque = deque()
         self.trained = 0
@@ -161,56 +171,79 @@ class LearnedDisturbance:
 
     def train(self, t, p_w, v_w, q_wb, u, fresh=True) -> None:
         """Append this pose (with its thrust ``u``) to the history and train on
-        the pair it completes; ``u`` None or ``fresh`` False empties the history."""
-        R = _rot(q_wb)
-        z = R[:, 2]
-        psi = float(np.arctan2(R[1, 0], R[0, 0]))
+        the pair it completes; ``u`` None or ``fresh`` False empties the history.
+
+        Per pose arithmetic on 3-vectors in Python floats (a numpy call on three
+        numbers costs ~1 us, a float operation ~30 ns), in the order the numpy
+        expressions had: the same numbers."""
         if not fresh or u is None:
             self.hist.clear()
-        if u is not None:
-            self.hist.append((t, np.asarray(p_w, float), np.asarray(v_w, float), u * z + self.g, psi))
-            # train on the oldest sample at least dT back
-            while len(self.hist) >= 2 and t - self.hist[1][0] >= self.dT - 1e-9:
-                self.hist.popleft()
-            t0, p0, v0, _, psi0 = self.hist[0]
-            if t - t0 >= self.dT - 1e-9 and len(self.hist) >= 2:
-                acc_model = np.mean([h[3] for h in list(self.hist)[:-1]], axis=0)
-                y = (self.hist[-1][2] - v0) / (t - t0) - acc_model
-                xi = self._xi(0.5 * (p0 + p_w), 0.5 * (v0 + v_w),
-                              float(np.arctan2(np.sin(psi0) + np.sin(psi), np.cos(psi0) + np.cos(psi))))
-                if self.model.update(xi, y):
-                    self.trained += 1
-                    self.last_y = y
+        if u is None:
+            return
+        rows = _rot_rows(q_wb)
+        psi = float(np.arctan2(rows[1][0], rows[0][0])) if self.yaw else 0.0     # only pv_yaw uses it
+        g0, g1, g2 = self._g
+        acc = (u * rows[0][2] + g0, u * rows[1][2] + g1, u * rows[2][2] + g2)     # u z + g
+        hist = self.hist
+        hist.append((t, np.asarray(p_w, float).tolist(), np.asarray(v_w, float).tolist(), acc, psi))
+        # train on the oldest sample at least dT back
+        while len(hist) >= 2 and t - hist[1][0] >= self.dT - 1e-9:
+            hist.popleft()
+        t0, p0, v0, _, psi0 = hist[0]
+        if t - t0 >= self.dT - 1e-9 and len(hist) >= 2:
+            _, p, v, _, _ = hist[-1]
+            # the mean of u z + g over the poses before this one, summed in order (as numpy.mean sums)
+            n = len(hist) - 1
+            m0, m1, m2 = hist[0][3]
+            for i in range(1, n):
+                a0, a1, a2 = hist[i][3]
+                m0, m1, m2 = m0 + a0, m1 + a1, m2 + a2
+            dt = t - t0
+            y = np.array([(v[0] - v0[0]) / dt - m0 / n, (v[1] - v0[1]) / dt - m1 / n,
+                          (v[2] - v0[2]) / dt - m2 / n])
+            mid = [0.5 * (p0[0] + p[0]), 0.5 * (p0[1] + p[1]), 0.5 * (p0[2] + p[2]),
+                   0.5 * (v0[0] + v[0]), 0.5 * (v0[1] + v[1]), 0.5 * (v0[2] + v[2])]
+            if self.yaw:                 # features_pv_yaw at the midpoint, the mean heading
+                psi_m = float(np.arctan2(np.sin(psi0) + np.sin(psi), np.cos(psi0) + np.cos(psi)))
+                mid += [math.sin(psi_m), math.cos(psi_m)]
+            if self.model.update(np.array(mid), y):
+                self.trained += 1
+                self.last_y = y
 
     def predict_at(self, t, p_w, v_w, q_wb, u, u_dot, omega_b=None, psi_ddot=0.0) -> None:
         """``f_e`` and its derivatives at this pose, with thrust ``u`` and its
-        rate (``u`` None: the derivatives are sent as zero)."""
-        R = _rot(q_wb)
-        z = R[:, 2]
-        psi = float(np.arctan2(R[1, 0], R[0, 0]))
-        # predict at this pose: the features' sines and cosines once (ISSGPR.jet)
-        xi = self._xi(p_w, v_w, psi)
-        jet = self.model.jet(xi)
-        f = jet.f
+        rate (``u`` None: the derivatives are sent as zero). ``xi_dot`` and
+        ``xi_ddot`` contain ``f`` and ``f_dot`` themselves (``a = u z + g + f``,
+        ``j = u_dot z + u z_dot + f_dot``): ``ISSGPR.chain_pv`` is given the
+        rest, ``xi_dot0 = (v, u z + g, ...)`` and ``xi_ddot0 = (u z + g, u_dot z +
+        u z_dot, ...)``, and chains them in one call. 3-vectors in Python floats
+        as in :meth:`train`; ``R omega_b`` stays numpy's."""
+        rows = _rot_rows(q_wb)
+        p, v = np.asarray(p_w, float).tolist(), np.asarray(v_w, float).tolist()
+        if self.yaw:
+            psi = float(np.arctan2(rows[1][0], rows[0][0]))
+            sp, cp = math.sin(psi), math.cos(psi)
+            xi = np.array(p + v + [sp, cp])                         # features_pv_yaw
+        else:
+            xi = np.array(p + v)                                    # features_pv
         if not self.dynamics or u is None:
-            self.out = (f, _Z3, _Z3)
+            self.out = (self.model.predict(xi)[0], _Z3, _Z3)
             return
-        wx, wy, wz = R @ (np.asarray(omega_b, float) if omega_b is not None else _Z3)
-        z0, z1, z2 = z
-        z_dot = np.array([wy * z2 - wz * z1, wz * z0 - wx * z2, wx * z1 - wy * z0])   # omega_w x z
-        a = u * z + self.g + f
-        psi_dot = heading_rate(R, omega_b) if self.yaw else 0.0
-        if self.yaw:
-            xd, _ = feature_rates_pv_yaw(v_w, a, _Z3, psi, psi_dot, 0.0)
+        R = np.array(rows)
+        wx, wy, wz = (R @ np.asarray(omega_b, float)).tolist() if omega_b is not None else (0.0, 0.0, 0.0)
+        z0, z1, z2 = rows[0][2], rows[1][2], rows[2][2]
+        zd = (wy * z2 - wz * z1, wz * z0 - wx * z2, wx * z1 - wy * z0)      # z_dot = omega_w x z
+        g0, g1, g2 = self._g
+        a0 = [u * z0 + g0, u * z1 + g1, u * z2 + g2]                        # eq. acc without f_e
+        ud = u_dot or 0.0
+        j0 = [ud * z0 + u * zd[0], ud * z1 + u * zd[1], ud * z2 + u * zd[2]]  # eq. jerk without f_e_dot
+        if self.yaw:                     # feature_rates_pv_yaw's chain rule for (sin psi, cos psi)
+            pd = heading_rate(R, omega_b)
+            xd0 = np.array(v + a0 + [cp * pd, -sp * pd])
+            xdd0 = np.array(a0 + j0 + [-sp * pd ** 2 + cp * psi_ddot, -cp * pd ** 2 - sp * psi_ddot])
         else:
-            xd = features_pv(v_w, a)
-        f_dot = jet.rate(xd)
-        j = (u_dot or 0.0) * z + u * z_dot + f_dot
-        if self.yaw:
-            _, xdd = feature_rates_pv_yaw(v_w, a, j, psi, psi_dot, psi_ddot)
-        else:
-            xdd = features_pv(a, j)
-        self.out = (f, f_dot, jet.accel(xdd))
+            xd0, xdd0 = np.array(v + a0), np.array(a0 + j0)
+        self.out = self.model.chain_pv(xi, xd0, xdd0)
 
     def predict(self):
         return self.out
