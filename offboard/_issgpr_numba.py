@@ -6,8 +6,11 @@ recursive least-squares weight update, ``f_e`` and its derivatives of eqs.
 ``eq:modd1`` and ``eq:modd2``), written as loops so that one sample is one
 call and one pass over the triangle of ``R``. What differs from the reference
 is only the order of the sums inside the dot products and triangular solves
-(sequential loops here, OpenBLAS's blocked kernels there), a few units of the
-last place per sample (tests/test_issgpr.py, the agreement tests).
+(fixed loops here, OpenBLAS's blocked kernels there; and on a machine where
+numpy's cos and sin are its own SIMD versions, their last bit), a few units of
+the last place per sample (tests/test_issgpr_kernels.py, the agreement tests).
+No fastmath: no reassociation, no fused multiply-add contraction, so the
+results do not depend on the CPU's vector width.
 
 This module is imported only through ``offboard.issgpr._kernels()``, which
 chooses the cache folder, compiles (or loads from the cache) and falls back to
@@ -23,8 +26,8 @@ def update_one(Omega, scale, xi, y, R, b, W, work):
     """Fold one sample ``(xi, y)`` into ``R``, ``b``, ``W`` in place; False
     (and nothing touched) if ``xi`` or ``y`` holds a NaN or an Inf.
 
-    ``work`` is scratch of shape (6, max(2N, m)) (rows: phi, w, v, c, d, e). Steps, with
-    ``n = 2N`` (see offboard/issgpr.py for the maths):
+    ``work`` is scratch of shape (6, max(2N, m)) (rows: phi, w, v, c, d, e).
+    Steps, with ``n = 2N`` (see offboard/issgpr.py for the maths):
 
     1. ``phi = scale [cos(Omega xi); sin(Omega xi)]``;
     2. ``e = y - W^T phi``, the prior error of the sample;

@@ -87,9 +87,8 @@ position ``p_w`` [m] and velocity ``v_w`` [m/s] in the world ENU frame, and the
 outputs are the acceleration error ``f_e`` [m/s^2], world ENU, one column per
 axis. Length scales carry the units of their input dimension.
 
-Pure numpy/scipy (numba optional); no sockets; the one clock times loading the
-kernels (:func:`kernel_info`); files only in ``save``/``load`` (and numba's
-cache of compiled code).
+Pure numpy/scipy (numba optional); no sockets, no clocks; files only in
+``save``/``load`` (and numba's cache of compiled code).
 """
 from __future__ import annotations
 
@@ -98,7 +97,6 @@ import numbers
 import os
 import sys
 import tempfile
-import time
 import zipfile
 from collections.abc import Sequence
 
@@ -170,18 +168,14 @@ def _load_kernels() -> dict:
     """Import numba, compile (or load from the cache) the kernels of
     offboard/_issgpr_numba.py; ``{}`` if numba is missing or anything fails
     (the numpy reference then runs, silently; :func:`kernel_info` says why)."""
-    info = {"backend": "numpy", "reason": None, "cache_dir": None, "import_s": None, "build_s": None,
-            "from_cache": 0}
-    t0 = time.perf_counter()
+    info = {"backend": "numpy", "reason": None, "cache_dir": None, "from_cache": 0}
     try:
         cache = _cache_dir()
         info["cache_dir"] = cache
-        import numba  # timed apart from the build
-        t1 = time.perf_counter()
-        info["import_s"] = t1 - t0
+        import numba
+
         from offboard import _issgpr_numba
         kernels = _issgpr_numba.build(cache=cache is not None)
-        info["build_s"] = time.perf_counter() - t1
         info["backend"] = f"numba {numba.__version__}"
         info["from_cache"] = sum(1 for f in kernels.values() if sum(f.stats.cache_hits.values()))
     except Exception as exc:  # noqa: BLE001 -- missing, broken install, LLVM failure: the numpy path
@@ -204,16 +198,15 @@ def _kernels() -> dict | None:
 
 
 def kernel_info() -> dict:
-    """Which path runs and what loading it cost: ``backend`` ("numba X.Y" or
-    "numpy"), ``reason`` (why numpy, if numba failed), ``cache_dir`` (None: no
-    cache), ``import_s`` (importing numba) and ``build_s`` (compiling the
-    kernels, or loading them from the cache), in seconds, and ``from_cache``
-    (how many of the kernels the cache served). Loads the kernels if
-    no model has yet; with ``QUADFL_NO_NUMBA=1`` or ``USE_NUMBA = False``:
-    backend "numpy" and the reason."""
+    """Which path runs: ``backend`` ("numba X.Y" or "numpy"), ``reason`` (why
+    numpy, if numba failed), ``cache_dir`` (None: no cache) and ``from_cache``
+    (how many of the kernels the cache served rather than compiled). Loads the
+    kernels if no model has yet; with ``QUADFL_NO_NUMBA=1`` or ``USE_NUMBA =
+    False``: backend "numpy" and the reason. (What loading costs is timed from
+    outside, by tools/bench_issgpr.py: this module has no clock.)"""
     if _kernels() is None and not _INFO.get("reason"):
         return {"backend": "numpy", "reason": "QUADFL_NO_NUMBA=1 or USE_NUMBA = False", "cache_dir": None,
-                "import_s": None, "build_s": None, "from_cache": 0}
+                "from_cache": 0}
     return dict(_INFO)
 
 

@@ -28,9 +28,10 @@ error field (thrust, attitude and body rates that fly it), timing each pose's
 ``train`` (the training pair, ``ISSGPR.update``) and ``predict_at`` (``f_e``
 and its chained derivatives): the medians over the poses of three flights,
 in-process (no messages, no law). Last, unless ``--quick``, what loading the
-compiled kernels costs a fresh process (``offboard.issgpr.kernel_info``):
-importing numba, and building the kernels with an empty cache (compiling)
-and with a warm one (a cached start), each in its own interpreter.
+compiled kernels costs a fresh process: importing numba, and the first model
+(which loads the kernels) with an empty cache (compiling) and with a warm one
+(a cached start), each in its own interpreter (``offboard.issgpr.kernel_info``
+says how many kernels the cache served).
 
 Runs against an older offboard too (``cd OLD && python NEW/tools/bench_issgpr.py``):
 what it lacks (the kernels' information) is skipped.
@@ -219,10 +220,12 @@ import json, sys, time
 t0 = time.perf_counter()
 from offboard import issgpr
 t1 = time.perf_counter()
-issgpr.ISSGPR()
+import numba
 t2 = time.perf_counter()
+issgpr.ISSGPR()                   # the first model loads the kernels: compiles, or reads the cache
+t3 = time.perf_counter()
 info = issgpr.kernel_info()
-info.update(module_s=t1 - t0, first_model_s=t2 - t1)
+info.update(module_s=t1 - t0, import_s=t2 - t1, build_s=t3 - t2)
 print(json.dumps(info))
 """
 
@@ -288,12 +291,12 @@ def main(argv=None) -> int:
             print("\nloading the compiled kernels in a fresh interpreter "
                   "(NUMBA_CACHE_DIR: a new temporary folder)")
             for r in st:
-                if r.get("build_s") is None:
+                if not r["backend"].startswith("numba"):
                     print(f"   {r['label']}: {r['backend']} ({r.get('reason')})")
                     continue
-                print(f"   {r['label']:<34} import numba {r['import_s']:.2f} s, kernels {r['build_s']:.2f} s "
-                      f"({r.get('from_cache', '?')} of 3 from the cache; first model "
-                      f"{r['first_model_s']:.2f} s in all; import offboard.issgpr {r['module_s'] * 1e3:.0f} ms)")
+                print(f"   {r['label']:<34} import numba {r['import_s']:.2f} s, first model (the kernels) "
+                      f"{r['build_s']:.2f} s, {r['from_cache']} of 3 from the cache "
+                      f"(import offboard.issgpr, numpy and scipy: {r['module_s']:.2f} s)")
     return 0
 
 
