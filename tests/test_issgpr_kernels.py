@@ -36,7 +36,11 @@ CASES = [
     (1, 0.2, (1.0,) * 6, 1.0),
 ]
 
-numba = pytest.importorskip("numba", reason="the kernels need numba (a dependency: pyproject.toml)")
+try:
+    import numba
+except ImportError:         # a dependency (pyproject.toml); without it only the numpy path is left to test
+    numba = None
+needs_numba = pytest.mark.skipif(numba is None, reason="the kernels need numba")
 
 
 def rel(a, b) -> float:
@@ -52,6 +56,7 @@ def use(monkeypatch):
     return set_path
 
 
+@needs_numba
 def test_the_kernels_load_where_numba_is_installed(use):
     use(True)
     info = issgpr.kernel_info()
@@ -59,6 +64,7 @@ def test_the_kernels_load_where_numba_is_installed(use):
     assert info["reason"] is None
 
 
+@needs_numba
 @pytest.mark.parametrize("n_features, sigma_n, scales, sigma_f", CASES)
 def test_update_agrees_with_the_numpy_reference_over_thousands_of_samples(use, n_features, sigma_n, scales,
                                                                          sigma_f):
@@ -80,6 +86,7 @@ def test_update_agrees_with_the_numpy_reference_over_thousands_of_samples(use, n
     assert not np.tril(a.R_, -1).any() and (np.diag(a.R_) > 0).all()
 
 
+@needs_numba
 @pytest.mark.parametrize("n_features, sigma_n, scales, sigma_f", CASES)
 def test_predict_and_chain_pv_agree_with_the_numpy_reference(use, n_features, sigma_n, scales, sigma_f):
     rng = np.random.default_rng(10 + n_features)
@@ -178,6 +185,7 @@ def test_chain_pv_is_the_jet_chained_through_acceleration_and_jerk(use, compiled
         ISSGPR().chain_pv(np.zeros(6), np.zeros(5), np.zeros(6))
 
 
+@needs_numba
 def test_kernels_reject_non_finite_samples_before_touching_the_model(use):
     use(True)
     m = ISSGPR(n_features=20, seed=1)
@@ -217,6 +225,7 @@ print(json.dumps(dict(info, before=before, after="numba" in sys.modules, w=m.W_.
 """
 
 
+@needs_numba
 def test_numba_is_imported_with_the_first_model_not_with_the_module(tmp_path):
     r = _run(_PROBE.format(pre=""), NUMBA_CACHE_DIR=str(tmp_path), QUADFL_NO_NUMBA=None)
     assert not r["before"] and r["after"] and r["backend"].startswith("numba")
@@ -232,6 +241,7 @@ def test_quadfl_no_numba_and_a_missing_numba_fall_back_to_numpy_silently(tmp_pat
     assert off["w"] == pytest.approx(ref["w"], rel=1e-12) and gone["w"] == off["w"]
 
 
+@needs_numba
 def test_the_cache_serves_a_second_start(tmp_path):
     first = _run(_PROBE.format(pre=""), NUMBA_CACHE_DIR=str(tmp_path), QUADFL_NO_NUMBA=None)
     assert first["cache_dir"] == str(tmp_path)
@@ -240,6 +250,7 @@ def test_the_cache_serves_a_second_start(tmp_path):
     assert second["from_cache"] == 3 and second["w"] == first["w"]
 
 
+@needs_numba
 def test_cache_folder_choice(tmp_path, monkeypatch):
     monkeypatch.setattr(numba.config, "CACHE_DIR", numba.config.CACHE_DIR)     # restored after the test
     env = {"XDG_CACHE_HOME": str(tmp_path / "xdg")}
