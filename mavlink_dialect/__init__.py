@@ -20,9 +20,10 @@ Files are written under temporary names and renamed into place, so processes
 racing on an empty cache each see either nothing or a complete file.
 
 Submodules: ``frames`` (ENU/FLU <-> NED/FRD, the only place this conversion is
-done), ``tlog`` (the telemetry log writer and reader) and ``wire`` (receiving:
+done), ``tlog`` (the telemetry log writer and reader), ``wire`` (receiving:
 per-datagram framing, rejects counted by kind, MAVLink 2 signing verified
-before the stream's timestamp moves).
+before the stream's timestamp moves) and ``fastpath`` (the hot messages packed
+and decoded byte for byte as pymavlink does, at a fraction of its cost).
 """
 
 from __future__ import annotations
@@ -362,7 +363,8 @@ def new_mavlink(src_system: int, src_component: int) -> object:
         With ``robust_parsing = True``: ``parse_buffer`` returns bad input as
         ``BAD_DATA`` messages instead of raising.  Encode with
         ``pack(msg, mav)`` (this module's: it advances the sequence number;
-        ``msg.pack(mav)`` alone does not); decode through
+        ``msg.pack(mav)`` alone does not) or, for the hot messages,
+        ``fastpath.Packer(mav)`` (the same bytes); decode through
         ``mavlink_dialect.wire.Receiver`` (or ``parse_buffer`` / ``decode``).
     """
     mav = dialect().MAVLink(None, srcSystem=src_system, srcComponent=src_component)

@@ -23,8 +23,8 @@ Endpoints are written one way everywhere (:func:`parse_endpoint`):
 ``udpin:HOST:PORT`` (bind and listen), ``udpout:HOST:PORT`` (send to),
 ``serial:PATH:BAUD``. A bad one is an :class:`EndpointError` of one line.
 
-This module imports the standard library and (for serial, when opened)
-pyserial; nothing else of ours.
+This module imports the standard library, (for serial, when opened)
+pyserial, and of ours only the checksum (:mod:`mavlink_dialect.crc`).
 """
 from __future__ import annotations
 
@@ -34,6 +34,8 @@ import select
 import socket
 import time
 from dataclasses import dataclass, fields
+
+from mavlink_dialect.crc import crc16
 
 MAGIC_V2 = 0xFD
 MAGIC_V1 = 0xFE
@@ -155,26 +157,6 @@ class StreamDrops:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
-def _crc16(data, start: int, end: int, extra: int, table) -> int:
-    """MAVLink's CRC-16/MCRF4XX (x25) of ``data[start:end]`` then ``extra``."""
-    crc = 0xFFFF
-    for i in range(start, end):
-        crc = (crc >> 8) ^ table[(crc ^ data[i]) & 0xFF]
-    return (crc >> 8) ^ table[(crc ^ extra) & 0xFF]
-
-
-def _crc_table() -> tuple:
-    """x25's byte table: crc' = (crc >> 8) ^ T[(crc ^ byte) & 0xff] (pymavlink's mavcrc, unrolled)."""
-    table = []
-    for v in range(256):
-        tmp = (v ^ (v << 4)) & 0xFF
-        table.append((tmp << 8) ^ (tmp << 3) ^ (tmp >> 4))
-    return tuple(table)
-
-
-_TABLE = _crc_table()
-
-
 class StreamFramer:
     """Cuts a MAVLink byte stream into frames (MAVLink 1 and 2, signed or not).
 
@@ -200,7 +182,6 @@ class StreamFramer:
         out = []
         d = self.drops
         msgs = self.messages
-        table = _TABLE
         i = 0
         n = len(buf)
         while i < n:
@@ -244,7 +225,7 @@ class StreamFramer:
             if n - i < flen:
                 break                                    # wait for the rest
             crc = buf[crc_at] | (buf[crc_at + 1] << 8)
-            if _crc16(buf, i + 1, crc_at, info[0], table) != crc:
+            if crc16(bytes((info[0],)), crc16(buf[i + 1:crc_at])) != crc:
                 d.crc += 1
                 self._suspect_end = max(self._suspect_end, i + flen)
                 i += 1

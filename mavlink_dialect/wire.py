@@ -19,9 +19,11 @@ import hashlib
 import math
 import struct
 from dataclasses import dataclass, field, fields
+from operator import le
 from pathlib import Path
 
-from pymavlink.generator.mavcrc import x25crc
+from mavlink_dialect import fastpath
+from mavlink_dialect.crc import crc16
 
 MAGIC_V2 = 0xFD
 MAGIC_V1 = 0xFE
@@ -100,9 +102,8 @@ def strip_signature(frame: bytes, crc_extra: int) -> bytes:
         return frame
     body = bytearray(frame[:-SIG_LEN - 2])
     body[2] &= ~SIGNED & 0xFF
-    crc = x25crc(body[1:])
-    crc.accumulate([crc_extra])
-    return bytes(body) + struct.pack("<H", crc.crc)
+    crc = crc16(bytes((crc_extra,)), crc16(body[1:]))
+    return bytes(body) + struct.pack("<H", crc)
 
 
 @dataclass
@@ -122,6 +123,12 @@ class Receiver:
     key : bytes or None
         With a key and ``require_signed``, only correctly signed, fresh
         packets pass (``require_signed`` without a key: ``ValueError``).
+    fast : bool
+        Decode the hot messages (``mavlink_dialect.fastpath``: FL_SNAP_FF,
+        FL_DISTURBANCE, FL_ATTITUDE_TARGET, FL_VEHICLE_STATE, ODOMETRY) with
+        the fast decoder, into light messages, instead of pymavlink's
+        ``decode``; every check and count is the same either way. False: all
+        through pymavlink (the comparison the tests and the benchmark make).
     """
 
     mav: object
@@ -130,7 +137,9 @@ class Receiver:
     require_signed: bool = False
     rejects: Rejects = field(default_factory=Rejects)
     accepted: int = 0
+    fast: bool = True
     _streams: dict = field(default_factory=dict)
+    _decoders: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
         if getattr(getattr(self.mav, "signing", None), "secret_key", None) is not None:
@@ -138,6 +147,8 @@ class Receiver:
                              "signatures itself)")
         if self.require_signed and self.key is None:
             raise ValueError("Receiver: require_signed needs a key")
+        if self.fast:
+            self._decoders = fastpath.decoders()
 
     def decode_datagram(self, data: bytes) -> list:
         r = self.rejects
@@ -176,17 +187,28 @@ class Receiver:
 
     def _decode_frame(self, frame: bytes, signed: int):
         r = self.rejects
-        try:
-            msg = self.mav.decode(bytearray(frame))
-        except Exception as e:      # pymavlink raises MAVError (CRC, lengths) and struct errors
-            if "CRC" in str(e):
+        fast = self._decoders.get(frame[7] | frame[8] << 8 | frame[9] << 16)
+        if fast is not None:
+            # a hot message: pymavlink's decode can only fail it on its CRC (the framing
+            # above made its length consistent; any payload length decodes)
+            msg = fast(frame)
+            if msg is None:
                 r.crc += 1
-            else:
-                r.truncated += 1
-            return None
-        if msg.get_type() == "UNKNOWN" or msg.get_type().startswith("UNKNOWN_"):
-            r.unknown += 1
-            return None
+                return None
+            if signed:
+                self.mav.signing.sig_count += 1         # pymavlink's decode counts signed frames
+        else:
+            try:
+                msg = self.mav.decode(bytearray(frame))
+            except Exception as e:      # pymavlink raises MAVError (CRC, lengths) and struct errors
+                if "CRC" in str(e):
+                    r.crc += 1
+                else:
+                    r.truncated += 1
+                return None
+            if msg.get_type() == "UNKNOWN" or msg.get_type().startswith("UNKNOWN_"):
+                r.unknown += 1
+                return None
         if self.peer_sysid is not None and msg.get_srcSystem() != self.peer_sysid:
             r.foreign += 1
             return None
@@ -228,20 +250,44 @@ _LIMITS = {
 }
 
 
+def _bounds(cls) -> tuple:
+    """A light message's checked bounds, aligned with its payload values in
+    wire order (``Decoded._v``): a field's bound where ``_LIMITS`` checks it,
+    +inf where not; ending with the last checked value."""
+    lim = dict(_LIMITS.get(cls.msgname, ()))
+    out = []
+    for name, n in cls.wire:
+        out += [lim.get(name, math.inf)] * n
+    while out and out[-1] == math.inf:
+        out.pop()
+    return tuple(out)
+
+
+# light message class -> its bounds (the checked fields of our hot messages come first in wire order)
+_QUICK = {cls: _bounds(cls) for cls in fastpath.DECODED}
+
+
 def validate(msg) -> str | None:
     """``None`` if the message's values are usable, else the reject kind
-    (``'nonfinite'`` or ``'absurd'``). Messages not listed pass."""
+    (``'nonfinite'`` or ``'absurd'``). Messages not listed pass.
+
+    A light message (``fastpath.Decoded``) is first checked in one pass over
+    its payload values: every value within its bound (NaN and Inf are not)
+    means nothing below could refuse it; otherwise, as for pymavlink's
+    messages, field by field, so the kind is the same."""
     lim = _LIMITS.get(msg.get_type())
     if lim is None:
         return None
-    for name, bound in lim:
-        v = getattr(msg, name)
-        vals = v if isinstance(v, list) else (v,)
-        for x in vals:
-            if not math.isfinite(x):
-                return "nonfinite"
-            if abs(x) > bound:
-                return "absurd"
+    quick = _QUICK.get(msg.__class__)
+    if quick is None or not all(map(le, map(abs, msg._v), quick)):
+        for name, bound in lim:
+            v = getattr(msg, name)
+            vals = v if isinstance(v, list) else (v,)
+            for x in vals:
+                if not math.isfinite(x):
+                    return "nonfinite"
+                if abs(x) > bound:
+                    return "absurd"
     if msg.get_type() == "FL_ATTITUDE_TARGET":
         n = math.sqrt(sum(c * c for c in msg.q_d))
         if not 0.9 < n < 1.1 or msg.u_d < 0.0:
