@@ -19,6 +19,7 @@ import time
 
 import mavlink_dialect as md
 from mavlink_dialect import frames
+from mavlink_dialect.fastpath import Packer
 from configs.schema import Config, shared_hash
 from mavlink_dialect.linebudget import Stream, frame_bytes, refusal
 from mavlink_dialect.tlog import TlogWriter
@@ -78,6 +79,10 @@ class GroundNode:
         # log-only messages (the tracked reference) under their own component, so
         # the link's sequence numbers stay unbroken
         self.mav_log = md.new_mavlink(md.GROUND_SYSID, md.TRUTH_COMPID)
+        # the hot messages (the answers to each pose, the logged reference) packed by the fast
+        # path: pymavlink's bytes, signed as it signs, its codecs' sequence numbers and timestamps
+        self.packer = Packer(self.mav)
+        self.log_packer = Packer(self.mav_log)
         self.tlog = TlogWriter(tlog_path)
         self.vehicle_addr = None
         if vehicle is not None:
@@ -236,12 +241,19 @@ class GroundNode:
         self.ts_samples += 1
 
     def _send(self, msg, t_us: int) -> None:
-        buf = md.pack(msg, self.mav)
+        self._send_packed(md.pack(msg, self.mav), t_us)
+
+    def _send_packed(self, buf: bytes, t_us: int) -> None:
+        """Send a packet packed with ``self.mav`` (and log it)."""
         if self.replayed is not None:           # replay: collect, as the wire would carry it (float32)
             self.replayed.append((t_us, self.parser.decode(bytearray(buf))))
             return
         # the log keeps no signatures (the MAVLink guide asks for that)
-        self._log(t_us, strip_signature(buf, msg.crc_extra) if buf[2] & 1 else buf)
+        if buf[2] & 1:
+            crc_extra = self.mod.mavlink_map[buf[7] | buf[8] << 8 | buf[9] << 16].crc_extra
+            self._log(t_us, strip_signature(buf, crc_extra))
+        else:
+            self._log(t_us, buf)
         try:
             self.link.send(buf, self.vehicle_addr)
         except OSError as e:
@@ -467,23 +479,22 @@ class GroundNode:
             self.next_hb_us = (t // 1_000_000 + 1) * 1_000_000
         if self.counts["poses"] % self.dist_every == 1 or self.dist_every == 1:
             # the law does not need f_e: it has its own, lower rate (radio budget)
-            self._send(m.MAVLink_fl_disturbance_message(t, rep.f_e.tolist(), rep.f_e_dot.tolist(),
-                                                        rep.f_e_ddot.tolist()), t)
+            self._send_packed(self.packer.fl_disturbance(t, rep.f_e.tolist(), rep.f_e_dot.tolist(),
+                                                         rep.f_e_ddot.tolist()), t)
         if rep.attitude is None:
-            self._send(m.MAVLink_fl_snap_ff_message(t, rep.s_ff_w.tolist(), *rep.yaw_ref), t)
+            self._send_packed(self.packer.fl_snap_ff(t, rep.s_ff_w.tolist(), *rep.yaw_ref), t)
         else:
             q_d, omega_d, u_d = rep.attitude
-            self._send(m.MAVLink_fl_attitude_target_message(t, list(q_d), list(omega_d), u_d), t)
+            self._send_packed(self.packer.fl_attitude_target(t, q_d, omega_d, u_d), t)
         self.counts["replies"] += 1
         # the reference being tracked, for the log only, on the vehicle's clock
         ref = rep.ref
         p = frames.enu_to_ned(ref.p_w.tolist())
         v = frames.enu_to_ned(ref.v_w.tolist())
         a = frames.enu_to_ned(ref.a_w.tolist())
-        pt = m.MAVLink_position_target_local_ned_message(
+        self._log(t, self.log_packer.position_target_local_ned(
             t // 1000, m.MAV_FRAME_LOCAL_NED, 0b0000_0000_0000_0000, p[0], p[1], p[2], v[0], v[1], v[2],
-            a[0], a[1], a[2], frames.yaw_enu_to_ned(ref.psi), -ref.psi_dot)
-        self._log(t, md.pack(pt, self.mav_log))
+            a[0], a[1], a[2], frames.yaw_enu_to_ned(ref.psi), -ref.psi_dot))
         self.compute_s.append(time.perf_counter() - t0)
 
     def stats(self) -> dict:

@@ -40,6 +40,7 @@ import numpy as np
 
 import mavlink_dialect as md
 from mavlink_dialect import frames
+from mavlink_dialect.fastpath import Packer
 from configs.schema import Config, fixed_duration, shared_hash
 from mavlink_dialect.linebudget import Stream, frame_bytes, refusal
 from mavlink_dialect.tlog import TlogWriter
@@ -107,6 +108,9 @@ class VehicleNode:
         self.mod = md.dialect()
         self.mav = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
         self.mav_truth = md.new_mavlink(md.VEHICLE_SYSID, md.TRUTH_COMPID)
+        # the hot messages (the poses, SIM_TRUTH) packed by the fast path: pymavlink's bytes, its codecs' state
+        self.packer = Packer(self.mav)
+        self.truth_packer = Packer(self.mav_truth)
         # the simulator's own ground-station stream (--gcs: the plant's truth) is a system of its own:
         # the vehicle's system id belongs to the ground's ground-station face (offboard run --gcs),
         # and two processes must never claim one system on one ground-station link
@@ -204,6 +208,7 @@ class VehicleNode:
         self.pose_div = self.mocap_sched.every          # the pose (and state) rate is the mocap's
         self.mocap_line = DelayLine()
         self.mav_mocap = md.new_mavlink(md.MOCAP_SYSID, md.MOCAP_COMPID)
+        self.mocap_packer = Packer(self.mav_mocap)
         self.mocap_sock = None
         if mocap is not None:
             self.mocap_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -230,13 +235,12 @@ class VehicleNode:
             (v[0] + n[3], v[1] + n[4], v[2] + n[5]) if self.mocap_sends_v else None,
             q, pl.omega_b if self.mocap_rates else None)
         th = self.onboard.thrust
-        self._send_down(m.MAVLink_fl_vehicle_state_message(t_us, th.u, th.u_dot, th.u_des, self.onboard.mode))
+        self._send_down_packed(self.packer.fl_vehicle_state(t_us, th.u, th.u_dot, th.u_des, self.onboard.mode))
         sched = self.mocap_sched
-        od = m.MAVLink_odometry_message(
+        buf = self.mocap_packer.odometry(
             sched.stamp_us(t_us), m.MAV_FRAME_LOCAL_NED, m.MAV_FRAME_LOCAL_NED, p_ned[0], p_ned[1], p_ned[2],
-            list(q_ned), v_ned[0], v_ned[1], v_ned[2], w_frd[0], w_frd[1], w_frd[2],
+            q_ned, v_ned[0], v_ned[1], v_ned[2], w_frd[0], w_frd[1], w_frd[2],
             self.pose_cov, self.vel_cov, 0, m.MAV_ESTIMATOR_TYPE_MOCAP, 100)
-        buf = md.pack(od, self.mav_mocap)
         self._log(t_us, buf)
         t_r = sched.arrival_us(t_us)
         self.mocap_line.push(t_r, buf)
@@ -281,7 +285,10 @@ class VehicleNode:
 
     def _send_down(self, msg) -> None:
         """Hand a message to the downlink at the current vehicle time."""
-        buf = md.pack(msg, self.mav)
+        self._send_down_packed(md.pack(msg, self.mav))
+
+    def _send_down_packed(self, buf: bytes) -> None:
+        """Hand a packet (packed with ``self.mav``) to the downlink at the current vehicle time."""
         t = self.t_us
         self._log(t, buf)
         for t_arr, b in self.downlink.transmit_packet(t, buf):
@@ -630,14 +637,12 @@ class VehicleNode:
         q_ned = frames.q_enu_flu_to_ned_frd(q)
         w_frd = frames.flu_to_frd(w)
         th = self.onboard.thrust
-        st = m.MAVLink_fl_vehicle_state_message(t_us, th.u, th.u_dot, th.u_des, self.onboard.mode)
-        od = m.MAVLink_odometry_message(
-            t_us, m.MAV_FRAME_LOCAL_NED, m.MAV_FRAME_LOCAL_NED, p_ned[0], p_ned[1], p_ned[2],
-            list(q_ned), v_ned[0], v_ned[1], v_ned[2], w_frd[0], w_frd[1], w_frd[2],
-            self.pose_cov, self.vel_cov, 0, m.MAV_ESTIMATOR_TYPE_MOCAP, 100)
         # both go into the downlink; the answer is awaited for the ODOMETRY
-        self._send_down(st)
-        buf = md.pack(od, self.mav)
+        self._send_down_packed(self.packer.fl_vehicle_state(t_us, th.u, th.u_dot, th.u_des, self.onboard.mode))
+        buf = self.packer.odometry(
+            t_us, m.MAV_FRAME_LOCAL_NED, m.MAV_FRAME_LOCAL_NED, p_ned[0], p_ned[1], p_ned[2],
+            q_ned, v_ned[0], v_ned[1], v_ned[2], w_frd[0], w_frd[1], w_frd[2],
+            self.pose_cov, self.vel_cov, 0, m.MAV_ESTIMATOR_TYPE_MOCAP, 100)
         self._log(t_us, buf)
         arrivals = []
         for t_arr, b in self.downlink.transmit_packet(t_us, buf):
@@ -717,7 +722,6 @@ class VehicleNode:
             self._finish()
 
     def _loop(self) -> None:
-        m = self.mod
         cfg = self.cfg
         P = self.P
         plant = self.plant
@@ -727,9 +731,7 @@ class VehicleNode:
         gcs_div = max(1, int(round(cfg.control.law_rate_hz / cfg.vehicle_process.gcs_rate_hz)))
         lockstep = self.clock == "lockstep"
         noise = self.onboard_noise
-        pack_truth = self.mav_truth
-        truth_msg = m.MAVLink_sim_truth_message
-        md_pack = md.pack
+        pack_truth = self.truth_packer.sim_truth
         log = self.tlog.write
         disturbance = self.disturbance
         cascaded = self.cascaded
@@ -825,7 +827,7 @@ class VehicleNode:
             # ---- 5. truth and plant
             p = plant.p_w
             v = plant.v_w
-            log(t_us, md_pack(truth_msg(t_us, list(p), list(v), list(plant.q_wb), list(w), plant.u), pack_truth))
+            log(t_us, pack_truth(t_us, p, v, plant.q_wb, w, plant.u))
             f_ext = disturbance.force_w(t_us * 1e-6, p, v, R_true)
             plant.step(dt, u_cmd, alpha_b, f_ext)
             if plant.saturated:
