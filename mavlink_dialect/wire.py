@@ -263,8 +263,9 @@ def _bounds(cls) -> tuple:
     return tuple(out)
 
 
-# light message class -> its bounds (the checked fields of our hot messages come first in wire order)
-_QUICK = {cls: _bounds(cls) for cls in fastpath.DECODED}
+# light message class -> its bounds (the checked fields of our hot messages come first in wire
+# order); FL_ATTITUDE_TARGET's quaternion norm and thrust sign are checked apart, below
+_QUICK = {cls: _bounds(cls) for cls in fastpath.DECODED if cls.msgname != "FL_ATTITUDE_TARGET"}
 
 
 def validate(msg) -> str | None:
@@ -275,19 +276,20 @@ def validate(msg) -> str | None:
     its payload values: every value within its bound (NaN and Inf are not)
     means nothing below could refuse it; otherwise, as for pymavlink's
     messages, field by field, so the kind is the same."""
+    quick = _QUICK.get(msg.__class__)
+    if quick is not None and all(map(le, map(abs, msg._v), quick)):
+        return None
     lim = _LIMITS.get(msg.get_type())
     if lim is None:
         return None
-    quick = _QUICK.get(msg.__class__)
-    if quick is None or not all(map(le, map(abs, msg._v), quick)):
-        for name, bound in lim:
-            v = getattr(msg, name)
-            vals = v if isinstance(v, list) else (v,)
-            for x in vals:
-                if not math.isfinite(x):
-                    return "nonfinite"
-                if abs(x) > bound:
-                    return "absurd"
+    for name, bound in lim:
+        v = getattr(msg, name)
+        vals = v if isinstance(v, list) else (v,)
+        for x in vals:
+            if not math.isfinite(x):
+                return "nonfinite"
+            if abs(x) > bound:
+                return "absurd"
     if msg.get_type() == "FL_ATTITUDE_TARGET":
         n = math.sqrt(sum(c * c for c in msg.q_d))
         if not 0.9 < n < 1.1 or msg.u_d < 0.0:

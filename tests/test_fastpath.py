@@ -59,14 +59,15 @@ def random_args(rng: random.Random, name: str, special=SPECIAL) -> list:
     zero_from = rng.choice((None, None, None, 0, rng.randrange(len(cls.ordered_fieldnames))))
     zeroed = set(cls.ordered_fieldnames[zero_from:]) if zero_from is not None else set()
     zero_p = rng.choice((0.0, 0.1, 0.5))
+    def one(fname, ftype):
+        if fname in zeroed:
+            return 0 if ftype != "float" else 0.0
+        return _float(rng, zero_p, special) if ftype == "float" else _int(rng, ftype)
+
     args = []
     for fname, ftype in zip(cls.fieldnames, cls.fieldtypes):
-        def one():
-            if fname in zeroed:
-                return 0 if ftype != "float" else 0.0
-            return _float(rng, zero_p, special) if ftype == "float" else _int(rng, ftype)
         n = alen[fname]
-        args.append([one() for _ in range(n)] if n else one())
+        args.append([one(fname, ftype) for _ in range(n)] if n else one(fname, ftype))
     return args
 
 
@@ -135,7 +136,7 @@ def test_pack_takes_tuples_and_numpy_arrays_as_pymavlink_does():
 def test_unpackable_values_raise_as_pymavlink_and_change_nothing(bad):
     field, value = bad
     fast, ref = (_codecs(1, (1,), KEY, 10**12, seq0=7)[0] for _ in range(2))
-    args = dict(time_usec=1, u=9.8, u_dot=0.0, u_des=9.8, mode=1)
+    args = {"time_usec": 1, "u": 9.8, "u_dot": 0.0, "u_des": 9.8, "mode": 1}
     args[field] = value
     with pytest.raises((struct.error, OverflowError)) as want:
         md.pack(_cls("FL_VEHICLE_STATE")(**args), ref)
@@ -203,10 +204,10 @@ def _variants(rng: random.Random, frame: bytes, crc_extra: int):
     yield frame[:10] + frame[10:-2] + bytes(((frame[-2] + 1) & 0xFF, frame[-1]))        # CRC off by one
 
 
-def _both(peer=None, key=None):
-    mk = lambda fast: Receiver(md.new_mavlink(1, 1), peer, key=key, require_signed=key is not None,  # noqa: E731
-                               fast=fast)
-    return mk(True), mk(False)
+def _both(peer=None, key=None) -> tuple[Receiver, Receiver]:
+    """A Receiver with the fast decoder and one with pymavlink's, alike otherwise."""
+    return tuple(Receiver(md.new_mavlink(1, 1), peer, key=key, require_signed=key is not None, fast=fast)
+                 for fast in (True, False))
 
 
 def assert_receivers_agree(fast: Receiver, slow: Receiver, datagram: bytes):
