@@ -13,9 +13,13 @@ else runs on it). Four parts, all measured in one run:
    R3 flies them; ``vehicle_sil/wind.py``) with the mean wind and force at the
    flight volume's centre;
 3. the ground's cost per pose in process (parse ODOMETRY + FL_VEHICLE_STATE,
-   ``GroundController.on_pose``, pack FL_DISTURBANCE + FL_SNAP_FF);
-4. encode (pack) and decode (``parse_buffer``) cost and packed size of each of
-   our messages and of ODOMETRY.
+   ``GroundController.on_pose``, pack FL_DISTURBANCE + FL_SNAP_FF), with
+   pymavlink and with the fast path the node runs (Receiver + validate,
+   ``fastpath.Packer``);
+4. encode (pack) and decode (``parse_buffer``) cost and packed size of each
+   hot message, pymavlink's beside the fast path's (``mavlink_dialect/fastpath.py``:
+   pack from field values, decode, and the nodes' whole receive path,
+   ``Receiver`` + ``validate``, with either decoder; the uplink also signed).
 4b. the minimum-snap planner (``offboard/minsnap.py``): planning 5, 20 and 100
    waypoints with allocated, scaled times, and one ``sample(t)``.
 
@@ -411,12 +415,43 @@ def bench_ground(timer: Timer) -> dict:
         return (dist(tt, r.f_e.tolist(), r.f_e_dot.tolist(), r.f_e_ddot.tolist()).pack(mav),
                 snap(tt, r.s_ff_w.tolist(), *r.yaw_ref).pack(mav))
 
+    # the same with the fast path, as the node runs it (Receiver + validate, fastpath.Packer)
+    from mavlink_dialect.fastpath import Packer
+    from mavlink_dialect.wire import Receiver, validate
+
+    rx = Receiver(md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID), md.VEHICLE_SYSID)
+    fast = Packer(mav)
+    receive = rx.decode_datagram
+
+    def do_fast_parse():
+        for buf in (st_buf, od_buf):
+            for m in receive(buf):
+                validate(m)
+
+    def do_fast_pack():
+        return (fast.fl_disturbance(t, rep.f_e.tolist(), rep.f_e_dot.tolist(), rep.f_e_ddot.tolist()),
+                fast.fl_snap_ff(t, rep.s_ff_w.tolist(), *rep.yaw_ref))
+
+    def do_fast_all():
+        (a,) = receive(st_buf)
+        (b,) = receive(od_buf)
+        validate(a)
+        validate(b)
+        ctl.on_vehicle_state(int(a.time_usec), a.u, a.u_dot, a.u_des)
+        r = ctl.on_pose(poses.accept(b))
+        tt = r.t_usec
+        return (fast.fl_disturbance(tt, r.f_e.tolist(), r.f_e_dot.tolist(), r.f_e_ddot.tolist()),
+                fast.fl_snap_ff(tt, r.s_ff_w.tolist(), *r.yaw_ref))
+
     res = {
         "parse_state_and_odometry": timer(do_parse),
         "accept_and_on_pose": timer(do_pose),
         "on_pose_only": timer(lambda: ctl.on_pose(pose)),
         "pack_two_replies": timer(do_pack),
         "total": timer(do_all),
+        "fast_receive_state_and_odometry": timer(do_fast_parse),
+        "fast_pack_two_replies": timer(do_fast_pack),
+        "fast_total": timer(do_fast_all),
     }
     return res
 
@@ -424,40 +459,85 @@ def bench_ground(timer: Timer) -> dict:
 # ------------------------------------------------------ 4. message codec ---
 
 def bench_messages(timer: Timer) -> dict:
+    """Per message: pymavlink's pack and parse, and the fast path's
+    (``mavlink_dialect.fastpath``) beside them, on the same values; and the
+    receive path the nodes run (``Receiver.decode_datagram`` + ``validate``)
+    with either decoder. ``signed``: the uplink's two messages signed (the
+    ground signs with a key; the Receiver verifies and checks freshness)."""
     import mavlink_dialect as md
+    from mavlink_dialect.fastpath import Packer, decoders
+    from mavlink_dialect.wire import Receiver, enable_signing, validate
 
     mod = md.dialect()
     gmav = md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID)
     vmav = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
     tmav = md.new_mavlink(md.VEHICLE_SYSID, md.TRUTH_COMPID)
+    smav = md.new_mavlink(md.GROUND_SYSID, md.GROUND_COMPID)
+    key = bytes(range(32))
+    enable_signing(smav, key, 10**12)
     q, _ = _realistic_attitude()
     t = 1_230_000
-    _, st, od, _, _ = _vehicle_packets()
+    _, _, od, _, _ = _vehicle_packets()
     f3 = [0.012, -0.034, 0.0051]
+    od_args = (t, od.frame_id, od.child_frame_id, od.x, od.y, od.z, od.q, od.vx, od.vy, od.vz, od.rollspeed,
+               od.pitchspeed, od.yawspeed, od.pose_covariance, od.velocity_covariance, od.reset_counter,
+               od.estimator_type, od.quality)
+    # name: (codec, the sender's system id, constructor arguments)
     msgs = {
-        "FL_SNAP_FF": (gmav, lambda: mod.MAVLink_fl_snap_ff_message(t, [0.35, -0.28, 1.1], 0.01, 0.0, 0.0)),
-        "FL_DISTURBANCE": (gmav, lambda: mod.MAVLink_fl_disturbance_message(t, f3, f3, f3)),
-        "FL_VEHICLE_STATE": (vmav, lambda: mod.MAVLink_fl_vehicle_state_message(t, 9.83, 0.12, 9.83,
-                                                                              mod.FL_MODE_FLY)),
-        "SIM_TRUTH": (tmav, lambda: mod.MAVLink_sim_truth_message(
-            t, [0.0012, -0.0008, 0.0004], [0.004, -0.003, 0.002], list(q), [0.05, -0.03, 0.01], 9.83)),
-        "ODOMETRY": (vmav, lambda: od),
+        "FL_SNAP_FF": (gmav, (t, [0.35, -0.28, 1.1], 0.01, 0.0, 0.0)),
+        "FL_DISTURBANCE": (gmav, (t, f3, f3, f3)),
+        "FL_SNAP_FF signed": (smav, (t, [0.35, -0.28, 1.1], 0.01, 0.0, 0.0)),
+        "FL_DISTURBANCE signed": (smav, (t, f3, f3, f3)),
+        "FL_ATTITUDE_TARGET": (gmav, (t, list(q), [0.05, -0.03, 0.01], 9.83)),
+        "FL_VEHICLE_STATE": (vmav, (t, 9.83, 0.12, 9.83, mod.FL_MODE_FLY)),
+        "ODOMETRY": (vmav, od_args),
+        "SIM_TRUTH": (tmav, (t, [0.0012, -0.0008, 0.0004], [0.004, -0.003, 0.002], list(q), [0.05, -0.03, 0.01],
+                             9.83)),
+        "POSITION_TARGET_LOCAL_NED": (md.new_mavlink(md.GROUND_SYSID, md.TRUTH_COMPID),
+                                      (t // 1000, mod.MAV_FRAME_LOCAL_NED, 0, 0.1, -0.2, -1.5, 0.01, 0.02, 0.0,
+                                       0.0, 0.0, 0.0, 0.3, 0.0)),
     }
+    fast_decode = decoders()
     out = {}
-    for name, (mav, make) in msgs.items():
-        msg = make()
-        buf = msg.pack(mav)
-        parser = md.new_mavlink(255 if mav is vmav or mav is tmav else 1, 1)
+    for label, (mav, args) in msgs.items():
+        name = label.split()[0]
+        signed = label.endswith("signed")
+        cls = getattr(mod, f"MAVLink_{name.lower()}_message")
+        msg = cls(*args)
+        buf = md.pack(msg, mav)
+        fast_pack = getattr(Packer(mav), name.lower())
+        twins = [md.new_mavlink(mav.srcSystem, mav.srcComponent) for _ in range(2)]
+        if signed:
+            for tw in twins:
+                enable_signing(tw, key, 10**12)
+        # sanity, not timing: the same bytes
+        assert getattr(Packer(twins[0]), name.lower())(*args) == md.pack(cls(*args), twins[1]), name
+        parser = md.new_mavlink(255 if mav.srcSystem == md.VEHICLE_SYSID else 1, 1)
         got = parser.parse_buffer(buf)
         assert got and got[0].get_type() == name, (name, got)   # sanity, not timing
         pack = msg.pack
         parse = parser.parse_buffer
-        rec = {"bytes": len(buf), "payload_bytes": len(buf) - 12,
+        rec = {"bytes": len(buf), "payload_bytes": buf[1], "signed": signed,
                "pack": timer(lambda: pack(mav)),
+               "new_pack": timer(lambda: cls(*args).pack(mav)),
+               "fast_pack": timer(lambda: fast_pack(*args)),
                "parse": timer(lambda: parse(buf))}
-        if name != "ODOMETRY":
-            rec["new_pack"] = timer(lambda: make().pack(mav))
-        out[name] = rec
+        if cls.id in fast_decode:
+            dec = fast_decode[cls.id]
+            rec["fast_decode"] = timer(lambda: dec(buf))
+            for kind, fast in (("receive", False), ("fast_receive", True)):
+                rx = Receiver(md.new_mavlink(1, 1), mav.srcSystem, key=key if signed else None,
+                              require_signed=signed, fast=fast)
+                streams = rx._streams
+                decode = rx.decode_datagram
+
+                def receive(decode=decode, streams=streams):
+                    streams.clear()                 # the same signed packet, fresh each time
+                    for m in decode(buf):
+                        validate(m)
+                rec[kind] = timer(receive)
+                assert rx.rejects.total() == 0 and rx.accepted > 0
+        out[label] = rec
     return out
 
 
@@ -599,23 +679,37 @@ def print_report(fig: dict) -> None:
             ("pose accept + on_pose", gd["accept_and_on_pose"]),
             ("  of which on_pose", gd["on_pose_only"]),
             ("pack FL_DISTURBANCE + FL_SNAP_FF", gd["pack_two_replies"]),
-            ("total (all of the above, one call)", gd["total"])]
+            ("total (all of the above, one call)", gd["total"]),
+            ("fast path: receive + validate the two", gd.get("fast_receive_state_and_odometry")),
+            ("fast path: pack the two replies", gd.get("fast_pack_two_replies")),
+            ("fast path: total, as the node runs it", gd.get("fast_total"))]
     for label, r in rows:
-        print(f"   {label:40s} {_us(r)}  {_fmt_spread(r)}")
+        if r:
+            print(f"   {label:40s} {_us(r)}  {_fmt_spread(r)}")
     pose_period = 1e6 / r0["pose_rate_hz"]
-    print(f"   total = {100 * gd['total']['median_us'] / pose_period:.2f} % of the {pose_period:.0f} us pose period")
+    print(f"   total = {100 * gd['total']['median_us'] / pose_period:.2f} % of the {pose_period:.0f} us pose period"
+          + (f"; with the fast path {100 * gd['fast_total']['median_us'] / pose_period:.2f} %"
+             if gd.get("fast_total") else ""))
     for name, r in fig["lockstep"].items():
         pp = r.get("ground_per_pose_us")
         if pp:
             print(f"   in flight ({name}): per_pose_us median {pp['median']:.1f} us (on_pose, packs, "
                   f"tlog writes, reference log; no parse)")
 
-    print("\n4. messages: encode (pack) and decode (parse_buffer), per message")
-    print(f"   {'message':18s} {'bytes':>5s} {'payload':>7s} {'pack':>11s} {'new + pack':>11s} {'parse':>11s}")
+    print("\n4. messages, per message: pymavlink's pack and parse, and the fast path's "
+          "(mavlink_dialect/fastpath.py), the same bytes")
+    print(f"   {'':25s} {'':9s}   {'-------------- pack --------------':34s}   "
+          f"{'------------------------ parse ------------------------':55s}")
+    print(f"   {'message':25s} {'bytes':>5s}   {'pymavlink':>11s} {'new + pack':>11s} {'fast':>11s}   "
+          f"{'parse_buf':>11s} {'fast decode':>11s} {'rx+validate':>11s} {'fast rx+val':>11s}")
     for name, r in fig["messages"].items():
-        print(f"   {name:18s} {r['bytes']:5d} {r['payload_bytes']:7d} {_us(r['pack'])} "
-              f"{_us(r.get('new_pack'))} {_us(r['parse'])}")
-    print("   bytes: whole MAVLink 2 packet (10 header + payload with trailing zeros cut + 2 CRC)")
+        print(f"   {name:25s} {r['bytes']:5d}   {_us(r['pack'])} {_us(r.get('new_pack'))} {_us(r.get('fast_pack'))}   "
+              f"{_us(r['parse'])} {_us(r.get('fast_decode'))} {_us(r.get('receive'))} {_us(r.get('fast_receive'))}")
+    print("   bytes: whole MAVLink 2 packet (10 header + payload with trailing zeros cut + 2 CRC, + 13 signed); "
+          "fast pack: from the field values (no message object), vs 'new + pack'")
+    print("   rx+validate: what a node runs per datagram of one message (wire.Receiver.decode_datagram, "
+          "then wire.validate), with pymavlink's decode or the fast one; signed: signature and freshness "
+          "checked; SIM_TRUTH and POSITION_TARGET_LOCAL_NED are log-only (no decoder)")
     if "minsnap" in fig:
         print_minsnap(fig["minsnap"])
     print(f"\nbenchmark wall time {fig['bench_wall_s']:.1f} s; load average at end {fig['loadavg_end_1_5_15']}")

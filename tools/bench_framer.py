@@ -71,7 +71,7 @@ def main(argv=None) -> int:
                 bad = {k: v for k, v in drops.items() if v}
                 print(f"   {name + ', ' + label:34.34s} {chunk:6d} {n:7d} {t / max(n, 1) * 1e6:9.2f} "
                       f"{t / len(data) * 1e9:8.1f}  {bad or '-'}")
-    print("   (the CRC is checked in Python, byte by byte: the cost grows with the frame's length)")
+    print("   (the CRC is mavlink_dialect.crc.crc16: fastcrc's C loop when installed, else Python byte by byte)")
     return 0
 
 
