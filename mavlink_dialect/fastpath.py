@@ -180,11 +180,12 @@ class Packer:
                 setattr(self, name.lower(), self._pymavlink_packer(name))
 
     def _pymavlink_packer(self, name: str):
+        """``pack(MAVLink_<name>_message(*args), mav)``, the class looked up when called
+        (a message gone from the dialect fails where it is used, not here)."""
         from mavlink_dialect import dialect, pack
 
-        cls = getattr(dialect(), f"MAVLink_{name.lower()}_message")
-        mav = self.mav
-        return lambda *args: pack(cls(*args), mav)
+        mod, attr, mav = dialect(), f"MAVLink_{name.lower()}_message", self.mav
+        return lambda *args: pack(getattr(mod, attr)(*args), mav)
 
     def _seal(self, body: bytes, extra: bytes, seq: int, sign) -> bytes:
         """Truncate, CRC, sign if ``sign``; advance the codec's sequence number."""
