@@ -295,3 +295,32 @@ def validate(msg) -> str | None:
         if not 0.9 < n < 1.1 or msg.u_d < 0.0:
             return "absurd"
     return None
+
+
+def whole_frame(buf: bytes) -> bool:
+    """Whether ``buf`` is exactly one MAVLink 2 frame by its own header: the
+    magic byte, and the length its payload length and signature flag give
+    (the CRC is not checked). Whole frames may share a datagram:
+    :meth:`Receiver.decode_datagram` cuts them apart exactly as it reads them
+    one per datagram. A frame the link emulation corrupted in its header may
+    not be whole, and then goes alone (:func:`join_frames`)."""
+    n = len(buf)
+    return n >= HDR_V2 + 2 and buf[0] == MAGIC_V2 and n == HDR_V2 + 2 + buf[1] + (SIG_LEN if buf[2] & SIGNED else 0)
+
+
+def join_frames(bufs: list) -> list:
+    """The datagrams that carry frames due at the same instant: one, the
+    frames joined in order, when every one is whole and together they fit in
+    :data:`MAX_DATAGRAM` (one wake-up of the receiving process instead of one
+    per frame; PX4's MAVLink streams also pack several messages into one UDP
+    datagram); else the frames as they are, one per datagram."""
+    if len(bufs) < 2:
+        return bufs
+    total = 0
+    for b in bufs:
+        if not whole_frame(b):
+            return bufs
+        total += len(b)
+    if total > MAX_DATAGRAM:
+        return bufs
+    return [b"".join(bufs)]

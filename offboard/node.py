@@ -24,7 +24,7 @@ from configs.schema import Config, shared_hash
 from mavlink_dialect.linebudget import Stream, frame_bytes, refusal
 from mavlink_dialect.tlog import TlogWriter
 from mavlink_dialect.transport import UDP_RCVBUF_BYTES, Peer, Transport
-from mavlink_dialect.wire import Receiver, enable_signing, load_key, strip_signature, validate
+from mavlink_dialect.wire import Receiver, enable_signing, join_frames, load_key, strip_signature, validate
 from offboard.controller import GroundController
 from offboard.pose_source import MocapPoseSource, OdometryPoseSource, mocap_offset_us
 
@@ -82,6 +82,7 @@ class GroundNode:
         # the hot messages (the answers to each pose, the logged reference) packed by the fast
         # path: pymavlink's bytes, signed as it signs, its codecs' sequence numbers and timestamps
         self.packer = Packer(self.mav)
+        self.batch: list | None = None      # while a pose is answered: its packets, sent at its end
         self.log_packer = Packer(self.mav_log)
         self.tlog = TlogWriter(tlog_path)
         self.vehicle_addr = None
@@ -254,6 +255,12 @@ class GroundNode:
             self._log(t_us, strip_signature(buf, crc_extra))
         else:
             self._log(t_us, buf)
+        if self.batch is not None:
+            self.batch.append(buf)              # an answer's packets leave together (_answer)
+            return
+        self._transmit(buf)
+
+    def _transmit(self, buf: bytes) -> None:
         try:
             self.link.send(buf, self.vehicle_addr)
         except OSError as e:
@@ -454,6 +461,21 @@ class GroundNode:
             self.counts["hello_repeats"] += 1
 
     def _answer(self, pose) -> None:
+        """Answer one pose. Its packets are packed and logged first and sent
+        last, together: on UDP in one datagram (one wake-up of the vehicle,
+        which in lockstep may be waiting for them; wire.join_frames), after
+        the time per pose is taken, so that ``per_pose_us`` is the ground's
+        own work and not the vehicle's turn on a shared core that the send
+        may hand it."""
+        self.batch = []
+        try:
+            self._answer_packets(pose)
+        finally:
+            batch, self.batch = self.batch, None
+            for buf in (join_frames(batch) if self.link.kind == "udp" else batch):
+                self._transmit(buf)
+
+    def _answer_packets(self, pose) -> None:
         t0 = time.perf_counter()
         t = pose.t_usec
         m = self.mod

@@ -116,3 +116,34 @@ def test_strip_signature_gives_a_valid_unsigned_packet():
     plain = strip_signature(signed, m.crc_extra)
     assert len(plain) == len(signed) - 13 and not plain[2] & 1
     assert md.new_mavlink(1, 1).decode(bytearray(plain)).s_ff == m.s_ff
+
+
+def test_frames_due_together_share_a_datagram_and_decode_as_they_would_apart():
+    """join_frames: whole frames joined in order decode to the same messages,
+    and the same reject counts, as one per datagram; a frame whose header the
+    link corrupted, or a batch past MAX_DATAGRAM, stays one per datagram."""
+    import mavlink_dialect as md
+    from mavlink_dialect.wire import MAX_DATAGRAM, Receiver, join_frames, whole_frame
+    mod = md.dialect()
+    mav = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
+    a = md.pack(mod.MAVLink_fl_vehicle_state_message(1000, 9.8, 0.1, 9.7, 4), mav)
+    b = md.pack(mod.MAVLink_heartbeat_message(2, 12, 0, 4, 4, 3), mav)
+    assert whole_frame(a) and whole_frame(b)
+    joined = join_frames([a, b])
+    assert joined == [a + b]
+
+    def decoded(datagrams):
+        rx = Receiver(md.new_mavlink(200, 26), md.VEHICLE_SYSID)
+        msgs = [m for d in datagrams for m in rx.decode_datagram(d)]
+        return [(m.get_type(), m.get_msgbuf()) for m in msgs], rx.rejects.as_dict()
+    assert decoded(joined) == decoded([a, b])
+    bad_crc = a[:-1] + bytes([a[-1] ^ 0xFF])            # payload intact, CRC wrong: still whole
+    assert join_frames([bad_crc, b]) == [bad_crc + b]
+    assert decoded(join_frames([bad_crc, b])) == decoded([bad_crc, b])
+    bad_len = a[:1] + bytes([a[1] ^ 0x04]) + a[2:]     # header corrupted: alone
+    assert not whole_frame(bad_len) and join_frames([bad_len, b]) == [bad_len, b]
+    bad_magic = b"\x00" + a[1:]
+    assert join_frames([b, bad_magic]) == [b, bad_magic]
+    many = [a] * (MAX_DATAGRAM // len(a) + 1)
+    assert join_frames(many) == many
+    assert join_frames([a]) == [a] and join_frames([]) == []

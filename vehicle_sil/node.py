@@ -45,7 +45,7 @@ from configs.schema import Config, fixed_duration, shared_hash
 from mavlink_dialect.linebudget import Stream, frame_bytes, refusal
 from mavlink_dialect.tlog import TlogWriter
 from mavlink_dialect.transport import Peer, Transport
-from mavlink_dialect.wire import Receiver, load_key, strip_signature, validate
+from mavlink_dialect.wire import Receiver, join_frames, load_key, strip_signature, validate
 from vehicle_sil.attitude import ATTITUDE_LAWS
 from vehicle_sil import kernels
 from vehicle_sil.dynamics import make_plant, quat_from_yaw
@@ -695,9 +695,16 @@ class VehicleNode:
         return max(self.uplink.min_latency_us, self.tick_us)
 
     def _send_due(self, t_us: int) -> None:
+        """What the emulated downlink delivers now: on UDP the frames due at
+        one instant in one datagram (a pose's ODOMETRY and FL_VEHICLE_STATE:
+        one wake-up of the ground, not two; wire.join_frames); on a byte
+        stream, frame by frame."""
         peer = self.peer_addr
         send = self.link.send
-        for buf in self.down_line.pop_due(t_us):
+        due = self.down_line.pop_due(t_us)
+        if self.link.kind == "udp":
+            due = join_frames(due)
+        for buf in due:
             try:
                 send(buf, peer)
             except OSError:
