@@ -82,6 +82,7 @@ class GroundNode:
         # the hot messages (the answers to each pose, the logged reference) packed by the fast
         # path: pymavlink's bytes, signed as it signs, its codecs' sequence numbers and timestamps
         self.packer = Packer(self.mav)
+        self.loop_cpu_s = None              # this process's CPU time over the flight's loop
         self.batch: list | None = None      # while a pose is answered: its packets, sent at its end
         self.log_packer = Packer(self.mav_log)
         self.tlog = TlogWriter(tlog_path)
@@ -362,7 +363,11 @@ class GroundNode:
             self.handshake()
             gc.collect()
             gc.freeze()         # keep full collections off the dialect's objects (see vehicle_sil.node)
-            self._loop()
+            c0 = time.process_time()
+            try:
+                self._loop()
+            finally:
+                self.loop_cpu_s = time.process_time() - c0
             self._say(self.closing_line())
             return 0
         except KeyboardInterrupt:
@@ -541,4 +546,7 @@ class GroundNode:
         if self.compute_s:
             c = np.asarray(self.compute_s) * 1e6
             out["per_pose_us"] = {"median": float(np.median(c)), "p99": float(np.percentile(c, 99))}
+        if self.loop_cpu_s is not None and self.counts["poses"]:
+            # all the CPU of the loop (receive, parse, answer, send, logs) per pose answered
+            out["cpu_us_per_pose"] = self.loop_cpu_s / self.counts["poses"] * 1e6
         return out

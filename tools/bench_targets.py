@@ -11,10 +11,10 @@ is taken in one run on one machine:
 * lockstep R3 weave with ``fl+issgpr`` (N = 50): the same speed;
 * the ground's time per pose in that weave (``per_pose_us``: on_pose with the
   learner, packs, tlog writes, as the ground measures it);
-* the vehicle's own time per tick in flight (``busy_us_per_tick``: the loop's
-  wall time less the time lockstep blocked on the ground's answers), rotor
-  hover with the default links and the R3 weave (rotors, fans, turbulence,
-  plate);
+* the vehicle's own time per tick in flight (``cpu_us_per_tick``: the CPU
+  time its process used over the loop, per tick: its cost whoever shared its
+  core), rotor hover with the default links and the R3 weave (rotors, fans,
+  turbulence, plate);
 * ISSGPR at N = 50, one update plus one prediction with both derivatives
   (``tools.bench_issgpr``);
 * realtime mode: the vehicle's tick lateness (median, p99) over a hover;
@@ -43,6 +43,8 @@ TARGETS = (
     ("weave_vehicle_us_per_tick", "vehicle per tick, r3_weave", 50.0, "us", -1),
     ("issgpr_n50_us", "ISSGPR N = 50, update + predict", 30.0, "us", -1),
 )
+#: figures printed beside the targets, with no target of their own
+EXTRA = (("weave_ground_cpu_us_per_pose", "ground CPU per pose, all of its loop (r3_weave)", "us"),)
 
 
 def _fly(scenario: str, overrides: dict, clock: str = "lockstep") -> dict:
@@ -54,14 +56,18 @@ def _fly(scenario: str, overrides: dict, clock: str = "lockstep") -> dict:
 
 
 def _busy(v: dict) -> float | None:
-    b = v.get("busy_us_per_tick")
+    """The vehicle's own cost per tick: the CPU its process used over the loop
+    per tick (``cpu_us_per_tick``); on a commit that does not record it, the
+    wall time not blocked on the ground (``busy_us_per_tick``, which also holds
+    the ground's turns when the two share a core)."""
+    b = v.get("cpu_us_per_tick", v.get("busy_us_per_tick"))
     return float(b) if b is not None else None
 
 
 def measure(runs: int = 3, quick: bool = False) -> dict:
     hover_s = 10.0 if quick else 60.0
     weave_s = 8.0 if quick else 19.0
-    rows: dict[str, list] = {k: [] for k, *_ in TARGETS}
+    rows: dict[str, list] = {k: [] for k, *_ in (*TARGETS, *EXTRA)}
     for _ in range(runs):
         for plant in ("ideal", "rotors"):
             over = {"duration": hover_s}
@@ -74,6 +80,7 @@ def measure(runs: int = 3, quick: bool = False) -> dict:
         r = _fly("r3_weave", {"duration": weave_s, "strategy": "fl+issgpr"})
         rows["weave_speed"].append(r["vehicle"]["speed"])
         rows["weave_ground_us_per_pose"].append(r["summary"]["run"]["ground"]["per_pose_us"]["median"])
+        rows["weave_ground_cpu_us_per_pose"].append(r["summary"]["run"]["ground"].get("cpu_us_per_pose"))
         rows["weave_vehicle_us_per_tick"].append(_busy(r["vehicle"]))
     from tools import bench_issgpr
     for _ in range(runs):
@@ -134,6 +141,11 @@ def report(res: dict) -> None:
         verdict = "met" if ok else "not met"
         print(f"   {label:42s} {m:8.1f}{unit:1s} {('>= ' if sign > 0 else '<= ') + f'{target:g}{unit}':>10s}  "
               f"{verdict:8s}  {runs}")
+    for key, label, unit in EXTRA:
+        m = res["median"].get(key)
+        if m is not None:
+            runs = ", ".join("-" if x is None else f"{x:.1f}" for x in res["values"][key])
+            print(f"   {label:42s} {m:8.1f}{unit:1s} {'':>10s}            {runs}")
     lat = res["realtime_tick_lateness_us"]
     if lat["median"] is not None:
         print(f"   realtime hover tick lateness: median {lat['median']:.0f} us, p99 {lat['p99']:.0f} us")

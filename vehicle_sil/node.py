@@ -197,6 +197,7 @@ class VehicleNode:
         self.wall_start = None
         self.wall_end = None
         self.blocked_s = 0.0            # wall time lockstep spent blocked on the ground's answers
+        self.cpu_start = self.cpu_end = None    # this process's CPU time around the loop
 
     def _init_mocap(self, mocap) -> None:
         """``sensors.pose_path: mocap``: this process also plays the motion-capture
@@ -769,6 +770,7 @@ class VehicleNode:
         control = onboard.control
         wall0 = time.perf_counter()
         self.wall_start = wall0
+        self.cpu_start = time.process_time()
         wait = self.link.wait
         jitter = self.jitter_us
         speed = self.speed
@@ -870,6 +872,7 @@ class VehicleNode:
                 self.u_sat = None
                 sat_on = False
         self.wall_end = time.perf_counter()
+        self.cpu_end = time.process_time()
 
     def _drain_gcs(self) -> None:
         """What a ground station sends (MAVProxy: COMMAND_LONG, REQUEST_DATA_STREAM,
@@ -910,6 +913,11 @@ class VehicleNode:
             "blocked_on_ground_s": self.blocked_s,
             "busy_us_per_tick": ((wall - self.blocked_s) / (self.t_us // self.tick_us) * 1e6
                                  if self.t_us >= self.tick_us else None),
+            # the CPU this process used per tick over the loop (user + system): its own cost,
+            # whoever else shared its core (the wall time above also holds the ground's turns)
+            "cpu_us_per_tick": (((self.cpu_end or time.process_time()) - self.cpu_start) /
+                                (self.t_us // self.tick_us) * 1e6
+                                if self.cpu_start is not None and self.t_us >= self.tick_us else None),
             "speed": sim / wall if wall > 0 else None,
             "ticks": self.t_us // self.tick_us,
             "counters": {**{k: v for k, v in self.c.__dict__.items() if k != "by_type"},
