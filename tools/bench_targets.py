@@ -65,8 +65,8 @@ def _busy(v: dict) -> float | None:
 
 
 def measure(runs: int = 3, quick: bool = False) -> dict:
-    hover_s = 10.0 if quick else 60.0
-    weave_s = 8.0 if quick else 19.0
+    hover_s = 4.0 if quick else 60.0
+    weave_s = 4.0 if quick else 19.0
     rows: dict[str, list] = {k: [] for k, *_ in (*TARGETS, *EXTRA)}
     for _ in range(runs):
         for plant in ("ideal", "rotors"):
@@ -86,7 +86,7 @@ def measure(runs: int = 3, quick: bool = False) -> dict:
     for _ in range(runs):
         res = bench_issgpr.bench(sizes=(50,), repeat=3 if quick else 7, target_s=0.05 if quick else 0.2)
         rows["issgpr_n50_us"].append(res[0]["both_s"] * 1e6)
-    rt = _fly("hover", {"duration": 5.0 if quick else 20.0}, clock="realtime")
+    rt = _fly("hover", {"duration": 2.0 if quick else 20.0}, clock="realtime")
     lat = rt["vehicle"].get("tick_lateness_us") or {}
     out = {"runs": runs, "quick": quick, "values": rows,
            "median": {k: (statistics.median([x for x in xs if x is not None])
