@@ -154,11 +154,17 @@ def _plen(s: struct.Struct) -> int:
     return s.size - 9
 
 
+_LEN = tuple(bytes((n,)) for n in range(256))
+
+
 def _truncated(body: bytes) -> bytes:
     """``body`` (header without magic + payload) with the payload's trailing
     zero bytes cut, at least one kept, and the length byte set to match."""
-    plen = max(len(body.rstrip(b"\0")) - 9, 1)
-    return bytes((plen,)) + body[1:9 + plen]
+    cut = body.rstrip(b"\0")
+    plen = len(cut) - 9
+    if plen < 1:                    # all zero (the strip may have eaten header bytes too)
+        return _LEN[1] + body[1:10]
+    return _LEN[plen] + cut[1:]
 
 
 class Packer:
