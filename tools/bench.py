@@ -254,12 +254,15 @@ def bench_vehicle(timer: Timer) -> dict:
     truth = mod.MAVLink_sim_truth_message
     plant = make_plant(cfg)
     p, v, q, w = plant.p_w, plant.v_w, plant.q_wb, plant.omega_b
-    res["sim_truth_new_pack"] = timer(lambda: truth(1234, list(p), list(v), list(q), list(w), g).pack(mav_truth))
+    from mavlink_dialect.fastpath import Packer
+    fast_truth = Packer(mav_truth).sim_truth        # what the vehicle packs with (mavlink_dialect/fastpath.py)
+    res["sim_truth_new_pack"] = timer(lambda: fast_truth(1234, p, v, q, w, g))
 
     # pose sampling (every pose_div ticks): noise, frames, FL_VEHICLE_STATE + ODOMETRY new + pack
     mav = md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
     pose_noise = NoiseBlock(np.random.default_rng(2), [5e-4] * 3 + [5e-3] * 3 + [5e-4] * 3)
     cov = [0.0] * 21
+    packer = Packer(mav)
 
     def sample_pose():
         n = pose_noise.next()
@@ -268,11 +271,11 @@ def bench_vehicle(timer: Timer) -> dict:
         v_ned = frames.enu_to_ned((v[0] + n[3], v[1] + n[4], v[2] + n[5]))
         q_ned = frames.q_enu_flu_to_ned_frd(qq)
         w_frd = frames.flu_to_frd(w)
-        a = mod.MAVLink_fl_vehicle_state_message(1234, g, 0.0, g, 1).pack(mav)
-        b = mod.MAVLink_odometry_message(
+        a = packer.fl_vehicle_state(1234, g, 0.0, g, 1)
+        b = packer.odometry(
             1234, mod.MAV_FRAME_LOCAL_NED, mod.MAV_FRAME_LOCAL_NED, p_ned[0], p_ned[1], p_ned[2],
-            list(q_ned), v_ned[0], v_ned[1], v_ned[2], w_frd[0], w_frd[1], w_frd[2],
-            cov, cov, 0, mod.MAV_ESTIMATOR_TYPE_MOCAP, 100).pack(mav)
+            q_ned, v_ned[0], v_ned[1], v_ned[2], w_frd[0], w_frd[1], w_frd[2],
+            cov, cov, 0, mod.MAV_ESTIMATOR_TYPE_MOCAP, 100)
         return a, b
     res["pose_sample"] = timer(sample_pose)
     pose_div = int(round(cfg.control.law_rate_hz / cfg.control.pose_rate_hz))
@@ -305,7 +308,7 @@ def bench_vehicle(timer: Timer) -> dict:
                     t_us = box["t"]
                     pp = pl.p_w
                     vv = pl.v_w
-                    buf = truth(t_us, list(pp), list(vv), list(pl.q_wb), list(w_), pl.u).pack(mav_truth)
+                    buf = fast_truth(t_us, pp, vv, pl.q_wb, w_, pl.u)
                     if with_log:
                         log(t_us, buf)
                     f = dist.force_w(t_us * 1e-6, pp, vv, R_true)
@@ -664,7 +667,7 @@ def print_report(fig: dict) -> None:
             ("plant step, rotors (pure Python)", v["plant_rotors"]),
             *((("plant step, ideal (numba)", v["plant_ideal_compiled"]),
                ("plant step, rotors (numba)", v["plant_rotors_compiled"])) if "plant_ideal_compiled" in v else ()),
-            ("SIM_TRUTH new + pack", v["sim_truth_new_pack"]),
+            ("SIM_TRUTH pack (fast path)", v["sim_truth_new_pack"]),
             (f"pose sample + 2 packs (every {v['pose_div']} ticks)", v["pose_sample"])]
     for label, r in rows:
         print(f"   {label:40s} {_us(r)}  {100 * r['median_us'] / per:5.2f} % of period  {_fmt_spread(r)}")
