@@ -651,7 +651,7 @@ class GcsFace:
                     self.traj.hold(self.t, self.max_accel)
 
     def _start_mission(self, first: int) -> None:
-        self.mission.current = int(first)
+        self.mission.start(first)
         leg = self.mission.next_leg()
         self.mode = Mode.MISSION
         self._fly_leg(leg)

@@ -231,6 +231,7 @@ class MissionServer:
         self.lim = limits
         self.mission = Mission()
         self.current = 0
+        self.completed = False                # the last item was flown: MISSION_CURRENT says so until a new start
         self.changed = False
         self.refused = 0
         self._up: dict | None = None          # upload in progress
@@ -296,6 +297,7 @@ class MissionServer:
     def _replace(self, mission: Mission, peer) -> list[mc.Msg]:
         self.mission = mission
         self.current = 0
+        self.completed = False
         self.changed = True
         out = [self._ack(peer, mc.MAV_MISSION_ACCEPTED)]
         out += [mc.statustext(n, mc.MAV_SEVERITY_NOTICE) for n in mission.notes]
@@ -351,18 +353,33 @@ class MissionServer:
         if not 0 <= seq < max(1, len(self.mission.items)):
             return [mc.statustext(f"Mission: no item {seq}", mc.MAV_SEVERITY_WARNING)]
         self.current = int(seq)
+        self.completed = False
         return [self.current_msg()]
 
     def reached(self, seq: int, done: bool = False) -> list[mc.Msg]:
         """The node flew item ``seq``: MISSION_ITEM_REACHED, then MISSION_CURRENT of the next
         (``done``: it was the last)."""
         self.current = min(int(seq) + 1, max(0, len(self.mission.items) - 1))
+        if done:
+            self.completed = True
         return [mc.Msg("MISSION_ITEM_REACHED", {"seq": int(seq)}), self.current_msg(done=done)]
 
+    def start(self, first: int) -> None:
+        """The mission starts (again) at item ``first``: no longer complete."""
+        self.current = int(first)
+        self.completed = False
+
     def current_msg(self, active: bool = False, done: bool = False) -> mc.Msg:
-        """MISSION_CURRENT (streamed at 1 Hz or more by the node, as PX4 does)."""
+        """MISSION_CURRENT (streamed at 1 Hz or more by the node, as PX4 does). A
+        mission flown to its end stays COMPLETE until it is started again, set
+        to another item or replaced, as PX4 reports it: MAVSDK's
+        ``is_mission_finished`` reads this state, and a stream that fell back to
+        NOT_STARTED right after the one COMPLETE left a client polling it a
+        window of milliseconds (tests/test_gcs_session.py's MAVSDK session timed
+        out waiting in about one run in six)."""
         n = len(self.mission.items)
-        state = (mc.MISSION_STATE_NO_MISSION if n == 0 else mc.MISSION_STATE_COMPLETE if done
+        state = (mc.MISSION_STATE_NO_MISSION if n == 0
+                 else mc.MISSION_STATE_COMPLETE if done or (self.completed and not active)
                  else mc.MISSION_STATE_ACTIVE if active else mc.MISSION_STATE_NOT_STARTED)
         return mc.Msg("MISSION_CURRENT", {"seq": int(self.current), "total": n, "mission_state": state,
                                           "mission_mode": 0})

@@ -142,3 +142,30 @@ def test_download_clear_set_current_and_progress():
     out = s.on_clear_all(0, *GCS)
     assert out[0]["type"] == mc.MAV_MISSION_ACCEPTED and s.mission.items == () and s.changed
     assert s.current_msg()["mission_state"] == mc.MISSION_STATE_NO_MISSION
+
+
+def test_a_mission_flown_to_its_end_stays_complete_until_started_again():
+    """MISSION_CURRENT after the last item: COMPLETE in every later report (PX4's
+    behaviour; MAVSDK's is_mission_finished reads it), until the mission is
+    started again, set to another item or replaced."""
+    s = MissionServer(LIM)
+    upload(s, [wp(0, 1.0, 0.0, 1.5), wp(1, 0.0, 0.0, 1.5)])
+    state = lambda **kw: s.current_msg(**kw)["mission_state"]     # noqa: E731
+    assert state() == mc.MISSION_STATE_NOT_STARTED
+    s.start(0)
+    assert state(active=True) == mc.MISSION_STATE_ACTIVE
+    s.reached(0)
+    assert state(active=True) == mc.MISSION_STATE_ACTIVE
+    out = s.reached(1, done=True)
+    assert names(out) == ["MISSION_ITEM_REACHED", "MISSION_CURRENT"]
+    assert out[1]["mission_state"] == mc.MISSION_STATE_COMPLETE
+    for _ in range(3):                                             # the node's periodic stream, now loitering
+        assert state(active=False) == mc.MISSION_STATE_COMPLETE
+    s.start(0)
+    assert state(active=True) == mc.MISSION_STATE_ACTIVE and state() == mc.MISSION_STATE_NOT_STARTED
+    s.reached(1, done=True)
+    s.on_set_current(0)
+    assert state() == mc.MISSION_STATE_NOT_STARTED
+    s.reached(1, done=True)
+    upload(s, [wp(0, 0.5, 0.0, 1.5)])
+    assert state() == mc.MISSION_STATE_NOT_STARTED
