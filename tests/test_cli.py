@@ -266,6 +266,29 @@ def test_a_process_started_with_sigint_ignored_keeps_it_ignored(tmp_path):
         p.wait()
 
 
+def test_a_flight_started_with_sigint_ignored_still_stops_its_children(tmp_path):
+    """``nohup quadfl fly ...``: quadfl keeps SIGINT ignored, but SIGINT is also
+    how it stops its own children, so they start with it at its default. A ground
+    that dies before its hello (its --gcs port is taken) must end the vehicle at
+    once (exit 130, its stats written); with SIGINT inherited ignored the vehicle
+    waited for its backstop (seen: the flight hung)."""
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        cmd = " ".join(shlex.quote(a) for a in [PY, "-m", "tools.quadfl", "fly", "hover", "--duration", "2",
+                                                 "--gcs", f"udpin:127.0.0.1:{port}", "--quiet",
+                                                 "--out", str(tmp_path / "run")])
+        p = subprocess.Popen(["bash", "-c", f"trap '' INT; exec {cmd}"], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, cwd=REPO)
+        try:
+            out, err = p.communicate(timeout=120)     # a backstop against the hang, not a wait
+        finally:
+            p.kill()
+    assert p.returncode == 2, (out, err)
+    assert "Address already in use" in err and "vehicle exit 130" in err, err
+    assert (tmp_path / "run" / "vehicle_stats.json").is_file()
+
 @pytest.mark.parametrize("made_of_it", ["raise ImportError('initialization failed')", "return 0"])
 def test_an_interrupt_a_library_turned_into_something_else_still_ends_as_interrupted(made_of_it):
     """scipy's highspy, interrupted in its C init mid-import, raised

@@ -159,7 +159,15 @@ def _die_with_parent() -> None:
     """In a flight's child before exec: SIGKILL when the process that started it dies
     (PR_SET_PDEATHSIG, Linux), however it died; a killed sweep leaves no flight behind.
     The function is looked up in the parent (:func:`_arm_death_signal`): the child of
-    a threaded process must not import between fork and exec (the import lock)."""
+    a threaded process must not import between fork and exec (the import lock).
+
+    SIGINT goes back to its default: it is how this front end stops a flight
+    (:func:`_supervise`, :func:`_stop_children`), and a child that inherited it
+    ignored (``nohup quadfl ...``, a script's ``quadfl ... &``) would not stop;
+    a vehicle waiting for a ground that died before its hello then waited for the
+    backstop. The children are in their own process group, so a terminal's Ctrl-C
+    still reaches only this front end, which keeps what it inherited."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     _prctl(1, signal.SIGKILL, 0, 0, 0)
 
 
