@@ -505,6 +505,17 @@ class Config:
 
 # ---------------------------------------------------------------- loading ---
 
+def parse_yaml(text: str, path, error: type[Exception] = ConfigError):
+    """``text`` (read from ``path``) as YAML; malformed YAML is one ``error``
+    naming the file and line: ``w.yaml:2: not valid YAML (...)``."""
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f":{mark.line + 1}" if mark is not None else ""
+        raise error(f"{path}{where}: not valid YAML ({getattr(e, 'problem', e)})") from None
+
+
 def _read_yaml(path: Path, what: str) -> dict:
     try:
         text = path.read_text()
@@ -512,12 +523,7 @@ def _read_yaml(path: Path, what: str) -> dict:
         raise ConfigError(f"{what} not found: {path}") from None
     except OSError as e:
         raise ConfigError(f"cannot read {what} {path}: {e.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{path}{where}: not valid YAML ({getattr(e, 'problem', e)})") from None
+    data = parse_yaml(text, path)
     if data is None:
         data = {}
     if not isinstance(data, dict):

@@ -15,8 +15,8 @@ if __name__ == "__main__":              # python -m offboard.cli (as quadfl fly 
 import argparse  # noqa: E402
 import sys  # noqa: E402
 
-from configs.schema import ConfigError, fixed_duration, load_config  # noqa: E402
-from tools.cli import add_version, open_link, parse_set, run_main, run_node  # noqa: E402
+from configs.schema import ConfigError  # noqa: E402
+from tools.cli import add_version, node_config, open_link, run_main, run_node  # noqa: E402
 from tools.procnet import udp_peer_alive  # noqa: E402
 
 
@@ -68,13 +68,7 @@ def main(argv=None) -> int:
     if args.cmd == "replay":
         from offboard.replay import main_replay
         return main_replay(args.tlog, args.config)
-    over = parse_set(args.set)
-    if args.duration is not None:
-        over["duration"] = args.duration
-    if args.seed is not None:
-        over["seed"] = args.seed
-    cfg = load_config(args.config, over)
-    fixed_duration(cfg)                 # duration: auto is quadfl fly's to resolve: here, --duration
+    cfg = node_config(args)             # duration: auto is quadfl fly's to resolve: here, --duration
     from offboard.node import GroundNode
     pose_source = _udpin(args.pose_source) if args.pose_source else None
     if cfg.sensors.pose_path == "mocap" and pose_source is None:

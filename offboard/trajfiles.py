@@ -15,7 +15,8 @@ import math
 from pathlib import Path
 
 import numpy as np
-import yaml
+
+from configs.schema import parse_yaml
 
 
 def _read_text(path: str | Path, what: str) -> str:
@@ -115,12 +116,7 @@ def read_waypoints(path: str | Path):
         times = cols.get("t")
         return [tuple(r) for r in rows], None if times is None else list(times), labels, labels
     text = _read_text(p, "waypoints YAML file")
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f":{mark.line + 1}" if mark is not None else ""
-        raise ValueError(f"{p}{where}: not valid YAML ({getattr(e, 'problem', e)})") from None
+    data = parse_yaml(text, p, ValueError)
     if not isinstance(data, dict) or "waypoints" not in data:
         raise ValueError(f"{p}: a waypoints file is a YAML mapping with 'waypoints: [[x, y, z, yaw], ...]' "
                          f"(and optionally 'times: [...]')")

@@ -270,6 +270,22 @@ def parse_set(items: list[str]) -> dict:
     return out
 
 
+def node_config(args, extra: dict | None = None):
+    """The configuration a process started by hand flies (``offboard run``,
+    ``vehicle-sil run``): ``--config`` with its ``--set``s, then ``extra`` (the
+    vehicle's link flags), ``--duration`` and ``--seed``; its duration must be
+    fixed (:func:`configs.schema.fixed_duration`: ``auto`` is quadfl fly's)."""
+    from configs.schema import fixed_duration, load_config, merge_overrides
+
+    over = merge_overrides(parse_set(args.set), extra or {})
+    if args.duration is not None:
+        over["duration"] = args.duration
+    if args.seed is not None:
+        over["seed"] = args.seed
+    cfg = load_config(args.config, over)
+    fixed_duration(cfg)
+    return cfg
+
 # ------------------------------------------------------- link options ---
 # The link on the command line of `quadfl fly` and `vehicle-sil run`: a value
 # UP:DOWN sets the two directions apart, a single value both.

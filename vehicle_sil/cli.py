@@ -15,8 +15,8 @@ if __name__ == "__main__":              # python -m vehicle_sil.cli (as quadfl f
 import argparse  # noqa: E402
 import sys  # noqa: E402
 
-from configs.schema import ConfigError, fixed_duration, load_config, merge_overrides  # noqa: E402
-from tools.cli import (add_link_options, add_version, link_overrides, open_link, parse_set,  # noqa: E402
+from configs.schema import ConfigError  # noqa: E402
+from tools.cli import (add_link_options, add_version, link_overrides, node_config, open_link,  # noqa: E402
                        run_main, run_node)
 from tools.procnet import udp_peer_alive  # noqa: E402
 
@@ -76,14 +76,7 @@ def main(argv=None) -> int:
     if args.cmd == "replay":
         from vehicle_sil.replay import main_replay
         return main_replay(args.tlog, args.config, args.out)
-    over = parse_set(args.set)
-    over = merge_overrides(over, link_overrides(args))
-    if args.duration is not None:
-        over["duration"] = args.duration
-    if args.seed is not None:
-        over["seed"] = args.seed
-    cfg = load_config(args.config, over)
-    fixed_duration(cfg)                 # duration: auto is quadfl fly's to resolve: here, --duration
+    cfg = node_config(args, link_overrides(args))   # duration: auto is quadfl fly's: here, --duration
     if args.speed is not None and not args.speed > 0:
         raise ConfigError(f"--speed must be > 0, got {args.speed}")
     gcs = _gcs(args.gcs)

@@ -226,19 +226,23 @@ class VehicleNode:
         else:
             self.mocap_sends_v = True
 
-    def _sample_mocap(self, t_us: int) -> None:
-        """One motion-capture sample: the noisy pose to the ground on the wired
-        mocap link, the thrust state on the radio downlink (the learner's u)."""
-        m = self.mod
+    def _noisy_pose(self) -> tuple[tuple, tuple, tuple]:
+        """The pose as the sensors see it, one draw of the pose noise: position
+        and velocity (world ENU) with their noise, the attitude perturbed."""
         pl = self.plant
         n = self.pose_noise.next()
         p = pl.p_w
         v = pl.v_w
-        q = perturb_quaternion(pl.q_wb, n[6], n[7], n[8])
+        return ((p[0] + n[0], p[1] + n[1], p[2] + n[2]), (v[0] + n[3], v[1] + n[4], v[2] + n[5]),
+                perturb_quaternion(pl.q_wb, n[6], n[7], n[8]))
+
+    def _sample_mocap(self, t_us: int) -> None:
+        """One motion-capture sample: the noisy pose to the ground on the wired
+        mocap link, the thrust state on the radio downlink (the learner's u)."""
+        m = self.mod
+        p_meas, v_meas, q = self._noisy_pose()
         p_ned, q_ned, v_ned, w_frd = mocap_odometry_fields(
-            (p[0] + n[0], p[1] + n[1], p[2] + n[2]),
-            (v[0] + n[3], v[1] + n[4], v[2] + n[5]) if self.mocap_sends_v else None,
-            q, pl.omega_b if self.mocap_rates else None)
+            p_meas, v_meas if self.mocap_sends_v else None, q, self.plant.omega_b if self.mocap_rates else None)
         th = self.onboard.thrust
         self._send_down_packed(self.packer.fl_vehicle_state(t_us, th.u, th.u_dot, th.u_des, self.onboard.mode))
         sched = self.mocap_sched
@@ -640,20 +644,11 @@ class VehicleNode:
             self._sample_mocap(t_us)
             return
         m = self.mod
-        pl = self.plant
-        n = self.pose_noise.next()
-        p = pl.p_w
-        v = pl.v_w
-        q = perturb_quaternion(pl.q_wb, n[6], n[7], n[8])
-        w = pl.omega_b
-        p_meas = (p[0] + n[0], p[1] + n[1], p[2] + n[2])
+        p_meas, v_meas, q = self._noisy_pose()
         p_ned = frames.enu_to_ned(p_meas)
-        if self.vel_est is not None:
-            v_ned = frames.enu_to_ned(self.vel_est.update(p_meas))
-        else:
-            v_ned = frames.enu_to_ned((v[0] + n[3], v[1] + n[4], v[2] + n[5]))
+        v_ned = frames.enu_to_ned(self.vel_est.update(p_meas) if self.vel_est is not None else v_meas)
         q_ned = frames.q_enu_flu_to_ned_frd(q)
-        w_frd = frames.flu_to_frd(w)
+        w_frd = frames.flu_to_frd(self.plant.omega_b)
         th = self.onboard.thrust
         # both go into the downlink; the answer is awaited for the ODOMETRY
         self._send_down_packed(self.packer.fl_vehicle_state(t_us, th.u, th.u_dot, th.u_des, self.onboard.mode))
