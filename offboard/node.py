@@ -29,6 +29,8 @@ from offboard.controller import GroundController
 from offboard.pose_source import MocapPoseSource, OdometryPoseSource, mocap_offset_us
 
 LIVENESS_PERIOD_S = 0.25     # s of wall time between checks that a silent vehicle's process is alive
+TS_BURST = 5                 # TIMESYNC requests at the start, TS_BURST_PERIOD_S apart (then 1 Hz)
+TS_BURST_PERIOD_S = 0.1
 
 
 class GroundError(RuntimeError):
@@ -68,7 +70,9 @@ class GroundNode:
         self.ts_offset_ns: int | None = None
         self.ts_best_rtt_ns = None
         self.ts_samples = 0
+        self.ts_sent = 0
         self.ts_next = 0.0
+        self.ts_vehicle_running = False     # its loop heard (an FL_VEHICLE_STATE): TIMESYNC may start
         self.ts_pending: list = []
         self.ts_last_stamp = 0
         self.vehicle = vehicle
@@ -218,9 +222,19 @@ class GroundNode:
                 self.tlog.write(t_pose - (t_pose & 3), buf)
 
     def _timesync_tick(self) -> None:
+        """Send a TIMESYNC request when one is due: none before the vehicle's loop
+        is heard, then ``TS_BURST`` requests ``TS_BURST_PERIOD_S`` apart, then one a
+        second. A request sent while the vehicle is still starting waits there, and
+        half that wait would be the offset's error (measured: 23 ms, which put every
+        mapped motion-capture pose of the first second in the vehicle's future, so
+        the vehicle refused all its commands); the burst lets the quickest round
+        trip (``_on_timesync``) win within a few tenths of a second."""
+        if not (self.timesync and self.ts_vehicle_running):
+            return
         now = time.monotonic()
-        if self.timesync and now >= self.ts_next:
-            self.ts_next = now + 1.0
+        if now >= self.ts_next:
+            self.ts_sent += 1
+            self.ts_next = now + (TS_BURST_PERIOD_S if self.ts_sent < TS_BURST else 1.0)
             self._send(self.mod.MAVLink_timesync_message(0, time.monotonic_ns()), self.last_t_us)
 
     def _on_timesync(self, msg) -> None:
@@ -431,6 +445,7 @@ class GroundNode:
         typ = msg.get_type()
         t_log = self.last_t_us
         if typ == "FL_VEHICLE_STATE":
+            self.ts_vehicle_running = True
             t_log = int(msg.time_usec)
             self.ctl.on_vehicle_state(t_log, msg.u, msg.u_dot, msg.u_des)
             if self.gcs is not None:

@@ -88,6 +88,13 @@ def test_realtime_r1_over_mocap_holds_the_line(tmp_path):
     # poses wait for the first TIMESYNC answer (one round trip), then every one is mapped and answered
     assert s["mocap"]["unmapped"] <= 10
     assert s["counts"]["replies"] == s["counts"]["poses"] >= 280
+    # and the vehicle took them: a clock offset from a first TIMESYNC that waited for the
+    # vehicle's start maps poses ~20 ms into the vehicle's future, and every command of
+    # the first second was refused as from the future (CommandGate) before it was fixed
+    v = json.loads((tmp_path / "vehicle_stats.json").read_text())
+    assert v["rejected"]["absurd"] == 0, v["rejected"]
+    assert v["counters"]["snap_accepted"] >= s["counts"]["replies"] - 3
+    assert v["counters"]["failsafe_entries"] == 0
 
 
 def test_mocap_needs_its_endpoints():
