@@ -21,6 +21,7 @@ asserted is what the vehicle did (SIM_TRUTH, its modes), never how long it took.
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 import os
 import select
@@ -251,6 +252,12 @@ def test_commanded_session_through_the_node(tmp_path):
     assert tr[:, 3].max() > 1.45, out
     assert np.abs(tr[:, 1:3]).max() < 0.05        # refused setpoints moved nothing
     assert modes[-1] == DISARMED and abs(tr[-1, 3] - tr[0, 3]) < 0.005
+    # Ctrl-C is a session's end: the run folder is as complete as a flight's, its summary shown
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert s["figures"]["flown_s"] == pytest.approx(tr[-1, 0], abs=0.01)
+    assert s["figures"]["warning"] is None, s["figures"]["warning"]     # disarmed on the floor: no limit
+    assert (tmp_path / "run" / "flight.png").is_file()
+    assert "flight: fl" in out and out.rstrip().endswith("quadfl: interrupted"), out
     r = subprocess.run([sys.executable, "-m", "vehicle_sil.cli", "replay", str(tlog)], cwd=ROOT, env=_env(),
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0 and "identical" in r.stdout, r.stdout + r.stderr

@@ -118,16 +118,27 @@ def fly(scenario: str, out: Path, clock: str = "lockstep", overrides: dict | Non
         (lambda line: not stopping.is_set() and not line.rstrip().endswith(INTERRUPTED))
     backstop = cfg.vehicle_process.peer_alive_backstop_s
     children: list[subprocess.Popen] = []
+    wall0 = time.perf_counter()
     try:
         return _fly_children(cfg, cfg_path, out, clock, vcmd, env, show, backstop, children, plot, glink,
                              mocap_port, gcs)
-    except BaseException:
+    except BaseException as e:
         stopping.set()
         _stop_children(children, backstop)
+        if gcs is not None and isinstance(e, KeyboardInterrupt) and _stopped_whole(out):
+            # a ground-station session runs until stopped: Ctrl-C is its end, and the
+            # run it leaves is as complete as a flight's (the caller shows e.summary)
+            e.summary = finish_run(out, cfg, clock, time.perf_counter() - wall0, plot=plot)
         raise
     finally:
         if relay is not None:
             relay.close()
+
+
+def _stopped_whole(out: Path) -> bool:
+    """Both processes stopped and left their stats (the nodes write them on SIGINT)."""
+    return all((out / f).is_file() for f in ("vehicle_stats.json", "offboard_stats.json",
+                                             "vehicle.tlog", "offboard.tlog"))
 
 
 def free_udp_port() -> int:

@@ -217,9 +217,14 @@ def main(argv=None) -> int:
             from offboard.gcs import parse_gcs
             parse_gcs(args.gcs)                         # a bad endpoint: one line, before anything flies
         out = args.out or default_out(args.scenario)
-        s = fly(args.scenario, out, args.clock, over, speed=args.speed, gcs=args.gcs, quiet=args.quiet,
-                overwrite=args.overwrite, allow_infeasible=args.allow_infeasible,
-                transport=args.transport, baud=baud)
+        try:
+            s = fly(args.scenario, out, args.clock, over, speed=args.speed, gcs=args.gcs, quiet=args.quiet,
+                    overwrite=args.overwrite, allow_infeasible=args.allow_infeasible,
+                    transport=args.transport, baud=baud)
+        except KeyboardInterrupt as e:
+            if getattr(e, "summary", None) is not None:     # a ground-station session's end
+                print_summary(out, e.summary)
+            raise
         print_summary(out, s)
         return 0
     if args.cmd == "experiment":
