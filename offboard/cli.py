@@ -16,7 +16,8 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 
 from configs.schema import ConfigError, fixed_duration, load_config  # noqa: E402
-from tools.cli import add_version, open_link, parse_set, run_main, run_node  # noqa: E402
+from tools.cli import (add_version, add_version_to_subcommands, open_link, parse_set, run_main,  # noqa: E402
+                       run_node)
 from tools.procnet import udp_peer_alive  # noqa: E402
 
 
@@ -60,6 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("replay", help="feed a recorded downlink into a fresh ground and compare its answers")
     rp.add_argument("tlog", help="RUN_DIR/offboard.tlog")
     rp.add_argument("--config", help="the run's config.yaml (default: beside the tlog)")
+    add_version_to_subcommands(ap)
     return ap
 
 

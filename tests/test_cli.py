@@ -83,6 +83,19 @@ def test_version_on_every_command(prog):
         assert "(commit " in lines[0]
 
 
+def test_version_on_every_subcommand():
+    """``quadfl fly --version`` too, not only ``quadfl --version``: a
+    subcommand's required arguments do not stand in its way."""
+    missing = [p.prog for top in parsers().values() for p in walk(top)
+               if "--version" not in p._option_string_actions]
+    assert not missing, f"no --version: {missing}"
+    for prog, args in (("quadfl", ["fly", "--version"]), ("quadfl", ["traj", "check", "--version"]),
+                       ("vehicle-sil", ["run", "--version"]), ("offboard", ["replay", "--version"])):
+        p = run("-m", PROGS[prog], *args)
+        assert p.returncode == 0 and p.stderr == "", (args, p.stderr)
+        assert len(p.stdout.splitlines()) == 1 and p.stdout.startswith(f"{prog} "), (args, p.stdout)
+
+
 # ------------------------------------------------------------- scenarios --
 
 def test_quadfl_scenarios_lists_each_shipped_scenario_with_its_description():

@@ -172,6 +172,21 @@ def add_version(ap) -> None:
     ap.add_argument("--version", action=_Version, help="print the version and the commit, and exit")
 
 
+def add_version_to_subcommands(ap) -> None:
+    """``--version`` on every subcommand under ``ap`` too (``quadfl fly
+    --version``, ``vehicle-sil run --version``): call it once they are all
+    added. A subcommand's positionals are not required first: argparse runs
+    an action as it meets the flag."""
+    import argparse
+
+    for a in ap._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for sub in a.choices.values():
+                if "--version" not in sub._option_string_actions:
+                    add_version(sub)
+                add_version_to_subcommands(sub)
+
+
 def open_link(spec: str, option: str, cfg, listen: bool):
     """The transport for an endpoint written on a command line
     (``udpin:HOST:PORT``, ``udpout:HOST:PORT``, ``serial:PATH:BAUD``;

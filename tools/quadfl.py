@@ -27,7 +27,8 @@ from tools import experiments as ex  # noqa: E402
 from tools import experiments_r3 as r3  # noqa: E402
 from tools import logtools  # noqa: E402
 from tools import sweep  # noqa: E402
-from tools.cli import add_link_options, add_version, link_overrides, parse_set, run_main  # noqa: E402
+from tools.cli import (add_link_options, add_version, add_version_to_subcommands, link_overrides,  # noqa: E402
+                       parse_set, run_main)
 from tools.flight import FlyError, default_out, fly, prepare_out, print_summary, with_duration  # noqa: E402
 from tools.backends import add_backend_options, make_backend  # noqa: E402
 
@@ -185,6 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--dt", type=float, default=0.01, help="s, sampling step of the plot (default 0.01)")
     logtools.add_commands(sub)                       # log dump, plot, link-trace
     sweep.add_commands(sub)                          # sweep, sweep plot
+    add_version_to_subcommands(ap)
     return ap
 
 

@@ -16,8 +16,8 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 
 from configs.schema import ConfigError, fixed_duration, load_config, merge_overrides  # noqa: E402
-from tools.cli import (add_link_options, add_version, link_overrides, open_link, parse_set,  # noqa: E402
-                       run_main, run_node)
+from tools.cli import (add_link_options, add_version, add_version_to_subcommands, link_overrides,  # noqa: E402
+                       open_link, parse_set, run_main, run_node)
 from tools.procnet import udp_peer_alive  # noqa: E402
 
 
@@ -68,6 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("tlog", help="RUN_DIR/vehicle.tlog")
     rp.add_argument("--config", help="the run's config.yaml (default: beside the tlog)")
     rp.add_argument("--out", help="also keep the replayed log here")
+    add_version_to_subcommands(ap)
     return ap
 
 
