@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from tools.experiments_r3 import (HYBRID, MAP_STRATEGIES, map_cells, plot_map, print_map, run_map,
-                                  summarize_r3)
+from tools.experiments_r3 import (HYBRID, MAP_STRATEGIES, map_cells, plot_map, print_map, print_sweep,
+                                  run_map, summarize_r3)
 
 
 def test_the_map_has_every_cell_and_one_without_turbulence():
@@ -85,8 +85,22 @@ def test_the_table_names_the_cells_where_the_hybrid_loses(tmp_path, capsys):
     assert "<- default" in out
     assert out.count("worse than the better by > 5 %") == 1
     assert "more than 5 %: 1 of 16" in out
+    assert "seeds: the seeds flown in the cell" in out           # every column has its legend line
     png = plot_map(tmp_path, s)
     assert png.stat().st_size > 20000
+
+
+def test_every_column_of_the_r3_sweep_table_is_explained(tmp_path, capsys):
+    fig = {"fl+l1": 0.1, "fl+issgpr": 0.08, HYBRID: 0.07, "reduction_vs_l1": 0.2,
+           "hybrid_reduction_vs_l1": 0.3, "hybrid_reduction_vs_issgpr": 0.125, "per_seed": {}}
+    print_sweep({"seeds": [1], "trials": 1, "what": "residual-l1", "key": "l1.residual_omega_c",
+                 "rows": [{"value": 15.0, "weave": fig, "yaw": fig}]}, tmp_path)
+    out = capsys.readouterr().out
+    head = next(line for line in out.splitlines() if line.lstrip().startswith("value"))
+    legend = out.split(head, 1)[1]
+    for col in ("value", "l1", "ml", "hyb", "ml cut", "hyb cut", "hyb/ml"):
+        assert f"{col}:" in legend or f"{col} /" in legend or f"/ {col}" in legend, col
+    assert "value: the value of l1.residual_omega_c flown" in legend
 
 
 def test_the_r3_summary_says_whether_the_hybrid_beats_both():

@@ -438,7 +438,8 @@ def print_sweep(s: dict, out: Path) -> None:
             per = "  ".join(f"{sd}: weave {r['weave']['per_seed'][sd][main] * 100:.1f} %, "
                             f"yaw {r['yaw']['per_seed'][sd][main] * 100:.1f} %" for sd in r["weave"]["per_seed"])
             print(f"{'':>8}   per seed, {'hyb' if hybrid else 'ml'} cut: {per}")
-    print("  weave l1 / ml" + (" / hyb" if hybrid else "") + ": fl+l1's / fl+issgpr's"
+    print(f"  value: the value of {s.get('key', s['what'])} flown\n"
+          "  weave l1 / ml" + (" / hyb" if hybrid else "") + ": fl+l1's / fl+issgpr's"
           + (f" / {HYBRID}'s" if hybrid else "") + " mean position error on the weave (mm)\n"
           "  yaw ...: their mean speed while yawing in place (mm/s)\n"
           "  ml cut: 1 - ml / l1, how much lower fl+issgpr's figure is than fl+l1's (negative: higher)"
@@ -530,7 +531,8 @@ def print_map(s: dict, out: Path) -> None:
     print("  l1 / ml / hyb: fl+l1's / fl+issgpr's / fl+issgpr+l1's mean distance from the weave reference (mm)\n"
           "  ml cut, hyb cut: how much lower than fl+l1's (1 - x / l1); hyb vs best: fl+issgpr+l1 against the "
           "better of the other two\n  (negative: better); turbulence: sigma per component as a fraction of the "
-          "local mean wind; T: its correlation time;\n  the last row has no turbulence at all (no floor either)")
+          "local mean wind; T: its correlation time;\n  the last row has no turbulence at all (no floor either); "
+          "seeds: the seeds flown in the cell, its figures their mean")
     print(f"files: {out}/ (summary.json, map.png, results.csv, <cell>/seed<S>/<strategy>/trial<k>/)")
 
 
