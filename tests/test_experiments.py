@@ -15,7 +15,7 @@ from tools.report import load_truth
 @pytest.fixture(scope="module")
 def r1(tmp_path_factory):
     out = tmp_path_factory.mktemp("r1")
-    p = subprocess.run([sys.executable, "-m", "tools.quadfl", "experiment", "r1", "--out", str(out), "--plots"],
+    p = subprocess.run([sys.executable, "-m", "tools.quadfl", "experiment", "r1", "--out", str(out)],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     return out, p.stdout
@@ -42,7 +42,7 @@ def test_r1_writes_its_folders_table_and_figure(r1):
         assert load_config(out / ctl / "config.yaml").controller == ctl
     assert (out / "r1.png").stat().st_size > 10000
     assert "so3" in stdout and "max |dx| mm" in stdout
-    for ctl in ("fl", "so3", "reduced"):                 # --plots: every run folder has its own figure
+    for ctl in ("fl", "so3", "reduced"):                 # by default every run folder has its own figure
         assert (out / ctl / "flight.png").stat().st_size > 10000
     # every column is explained under the table
     assert "max |dx|, max |dz|: the largest deviation" in stdout and "t95: the time from the step" in stdout

@@ -96,7 +96,7 @@ def test_link_faults_and_the_failsafe_reach_the_closing_lines(tmp_path):
 
 def test_r3_weave_with_one_trial_works_and_says_nothing_converged(tmp_path):
     p = subprocess.run([sys.executable, "-m", "tools.quadfl", "experiment", "r3-weave", "--trials", "1",
-                        "--seeds", "1", "--set", "duration=3", "--out", str(tmp_path)],
+                        "--seeds", "1", "--set", "duration=3", "--out", str(tmp_path), "--no-plots"],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert "Warning" not in p.stderr, p.stderr
@@ -110,14 +110,14 @@ def test_r3_weave_with_one_trial_works_and_says_nothing_converged(tmp_path):
         assert (tmp_path / png).stat().st_size > 10000
     runs = [tmp_path / "seed1" / strat / "trial1"
             for strat in ("fl", "fl+l1", "pd+issgpr", "fl+issgpr", "fl+issgpr+l1")]
-    assert not any((r / "flight.png").exists() for r in runs)     # an experiment's runs: their figure on demand
+    assert not any((r / "flight.png").exists() for r in runs)     # --no-plots: the runs' figures skipped
     flown = [(r / "summary.json").stat().st_mtime_ns for r in runs]
     p = subprocess.run([sys.executable, "-m", "tools.quadfl", "experiment", "r3-weave", "--trials", "1",
-                        "--seeds", "1", "--set", "duration=3", "--out", str(tmp_path), "--plots"],
+                        "--seeds", "1", "--set", "duration=3", "--out", str(tmp_path)],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert [(r / "summary.json").stat().st_mtime_ns for r in runs] == flown     # nothing flown again
-    for r in runs:                                                # --plots: every run folder has its figure
+    for r in runs:                                      # by default every run folder has its figure
         assert (r / "flight.png").stat().st_size > 10000
 
 

@@ -60,7 +60,8 @@ def print_r1(summary: dict, out: Path) -> None:
     print("  max |dx|, max |dz|: the largest deviation from the straight line along world x and z (mm)\n"
           "  t95: the time from the step until 95 % of the way along the line (s)\n"
           "  overshoot: the largest travel past the target along the line, % of the step length")
-    print(f"files: {out}/ (summary.json, r1.png, and a run folder per controller; its flight.png with --plots)")
+    print(f"files: {out}/ (summary.json, r1.png, and a run folder per controller, each with its flight.png "
+          f"unless --no-plots)")
 
 
 def plot_r1(out: Path, png: Path, summary: dict) -> None:
@@ -156,8 +157,8 @@ def print_r2(summary: dict, out: Path) -> None:
           "  settling s: the median over the steps of the time from a step until the vehicle stays\n"
           "    within 2 % of the step length of the new target\n"
           "  vs nodelay: fl-nodelay's max alt err divided by this row's (how many times smaller)")
-    print(f"files: {out}/ (summary.json, r2.png, and a run folder per plant and configuration; "
-          f"its flight.png with --plots)")
+    print(f"files: {out}/ (summary.json, r2.png, and a run folder per plant and configuration, "
+          f"each with its flight.png unless --no-plots)")
 
 
 def plot_r2(out: Path, png: Path, summary: dict) -> None:
@@ -270,7 +271,8 @@ def print_link_sweep(summary: dict, out: Path) -> None:
         for line in legend + ["latency: one way, in each direction; loss: the chance each packet is lost, "
                               "in each direction"]:
             print(f"  {line}")
-    print(f"files: {out}/ (summary.json, link_sweep.png, and a run folder per cell; its flight.png with --plots)")
+    print(f"files: {out}/ (summary.json, link_sweep.png, and a run folder per cell, each with its flight.png "
+          f"unless --no-plots)")
 
 
 def plot_link_sweep(summary: dict, png: Path, latencies, losses) -> None:

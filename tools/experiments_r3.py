@@ -200,7 +200,7 @@ def print_r3(summary: dict, out: Path) -> None:
               "push not compensated)")
     if n > 1:
         print("  converged: the mean of trials 2 on (trial 1 learns from an empty model)")
-    print(f"files: {out}/ (summary.json, figures, seed<S>/<strategy>/trial<k>/; their flight.png with --plots)")
+    print(f"files: {out}/ (summary.json, figures, seed<S>/<strategy>/trial<k>/, each with its flight.png unless --no-plots)")
 
 
 # -------------------------------------------------------------- figures ---
