@@ -154,3 +154,18 @@ def test_readme_commands_run_as_written_in_a_fresh_clone(tmp_path):
     assert "Traceback" not in out, out[-6000:]
     assert (clone / "runs" / "demo" / "flight.png").is_file()
     assert (clone / "runs" / "mine" / "summary.json").is_file()
+
+
+def test_the_readme_shows_the_mavsdk_session_as_shipped():
+    """The README's ```python block is ``tools.mavsdk_session.session``'s own
+    calls, line for line and in order, so the shown script cannot drift from
+    the one the interop test flies."""
+    import inspect
+
+    from tools.mavsdk_session import session
+    text = README.read_text()
+    block = text.split("```python\n", 1)[1].split("```", 1)[0]
+    shown = [line.strip() for line in block.splitlines() if line.strip()]
+    body = [line.strip() for line in inspect.getsource(session).splitlines()]
+    at = [body.index(line) for line in shown]          # ValueError: a line the script does not have
+    assert at == sorted(at) and len(shown) >= 10
