@@ -190,17 +190,25 @@ def _arm_death_signal():
     return _die_with_parent
 
 
+def _start_child(cmd: list[str], env: dict, show, children: list[subprocess.Popen]):
+    """One of a flight's two processes, in its own process group, killed with this
+    one (:func:`_die_with_parent`); its stderr shown through ``show`` and kept.
+    Returns the process, its stderr lines so far and the thread reading them."""
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                         process_group=0, preexec_fn=_arm_death_signal())
+    children.append(p)
+    err: list[str] = []
+    t = threading.Thread(target=_forward, args=(p.stderr, show, sys.stderr, err), daemon=True)
+    t.start()
+    return p, err, t
+
+
 def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], env: dict, show, backstop: float,
                   children: list[subprocess.Popen], plot: bool, glink: str | None = None,
                   mocap_port: int | None = None, gcs: str | None = None) -> dict:
     py = sys.executable
     wall0 = time.perf_counter()
-    veh = subprocess.Popen(vcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                           process_group=0, preexec_fn=_arm_death_signal())
-    children.append(veh)
-    v_err: list[str] = []
-    te = threading.Thread(target=_forward, args=(veh.stderr, show, sys.stderr, v_err), daemon=True)
-    te.start()
+    veh, v_err, te = _start_child(vcmd, env, show, children)
     # the vehicle prints the port it bound (it asked the OS for a free one), or the serial
     # line it opened; a slow start is waited for as long as the process lives (up to the
     # backstop), a dead one is not
@@ -228,12 +236,7 @@ def _fly_children(cfg, cfg_path: Path, out: Path, clock: str, vcmd: list[str], e
             "--stats", str(out / "offboard_stats.json")] + (["--timesync"] if clock == "realtime" else []) \
         + ([] if mocap_port is None else ["--pose-source", f"udpin:127.0.0.1:{mocap_port}"]) \
         + ([] if gcs is None else ["--gcs", gcs])
-    gnd = subprocess.Popen(gcmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                           process_group=0, preexec_fn=_arm_death_signal())
-    children.append(gnd)
-    g_err: list[str] = []
-    tg = threading.Thread(target=_forward, args=(gnd.stderr, show, sys.stderr, g_err), daemon=True)
-    tg.start()
+    gnd, g_err, tg = _start_child(gcmd, env, show, children)
     rv, rg = _supervise(veh, gnd, backstop)     # a Ctrl-C here: fly() stops both
     for t in (te, tv, tg):
         t.join(timeout=5)
