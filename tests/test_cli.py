@@ -323,3 +323,46 @@ def test_an_interrupt_a_library_turned_into_something_else_still_ends_as_interru
     assert p.returncode == 130, (p.returncode, p.stderr)
     assert p.stderr.splitlines() == ["prog: interrupted"], p.stderr
     assert p.stdout == ""
+
+
+def test_a_stop_a_library_swallowed_is_repeated(monkeypatch):
+    """tools.flight._stop_children: a flight's process whose first SIGINT was
+    swallowed (a library's ``except ImportError`` around a C extension's
+    interrupted init) gets it again after the grace, and ends by it (130), not
+    by the backstop's kill. Seen on CI: a Ctrl-C of quadfl fly that hung."""
+    from tools import flight
+    monkeypatch.setattr(flight, "STOP_GRACE_S", 0.2)
+    monkeypatch.setattr(flight, "STOP_REPEAT_S", 0.2)
+    code = ("import os, signal, sys, time\n"
+            "n = [0]\n"
+            "def h(s, f):\n"
+            "    n[0] += 1\n"
+            "    if n[0] == 2:\n"
+            "        os._exit(130)\n"
+            "signal.signal(signal.SIGINT, h)\n"
+            "print('ready', flush=True)\n"
+            "while True:\n"
+            "    time.sleep(1)\n")
+    p = subprocess.Popen([PY, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        flight._stop_children([p], backstop_s=60.0)
+    finally:
+        p.kill()
+        p.wait()
+    assert p.returncode == 130
+
+
+def test_the_vehicle_stops_if_its_kernel_load_swallowed_an_interrupt(tmp_path):
+    """An interrupt during the kernel load that came out as an ImportError (taken
+    for "no numba") must not leave the vehicle waiting for a ground's hello."""
+    from configs.schema import load_config
+    from tools.cli import open_link
+    from vehicle_sil.node import VehicleNode
+    cfg = load_config("hover")
+    link = open_link("udpin:127.0.0.1:0", "--link", cfg, listen=True)
+    node = VehicleNode(cfg, link, str(tmp_path / "v.tlog"), interrupted=lambda: True)
+    try:
+        assert node.run() == 130            # as interrupted, at once: no hello waited for
+    finally:
+        link.close()
