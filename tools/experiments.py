@@ -65,9 +65,8 @@ def print_r1(summary: dict, out: Path) -> None:
 
 
 def plot_r1(out: Path, png: Path, summary: dict) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tools.mplagg import pyplot
+    plt = pyplot()
 
     fig = plt.figure(figsize=(13, 8), constrained_layout=True)
     gs = fig.add_gridspec(4, 2)
@@ -162,9 +161,8 @@ def print_r2(summary: dict, out: Path) -> None:
 
 
 def plot_r2(out: Path, png: Path, summary: dict) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tools.mplagg import pyplot
+    plt = pyplot()
 
     plants = list(summary["results"])
     names = [n for n, _ in R2_CONFIGS]
@@ -276,9 +274,8 @@ def print_link_sweep(summary: dict, out: Path) -> None:
 
 
 def plot_link_sweep(summary: dict, png: Path, latencies, losses) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tools.mplagg import pyplot
+    plt = pyplot()
     from matplotlib.colors import LogNorm
 
     cells = summary["cells"]

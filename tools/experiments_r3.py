@@ -226,8 +226,8 @@ def plot_r3(out: Path, summary: dict) -> list[Path]:
     and the time plots show them; with one trial they show trial 1, and say so."""
     import warnings
 
-    import matplotlib
-    matplotlib.use("Agg")
+    from tools.mplagg import pyplot
+    pyplot()                                     # the Agg backend, imported quietly
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")          # no library warning reaches the terminal
         return _plot_r3(out, summary)
@@ -374,9 +374,8 @@ CLAIMS = {"weave": 0.25, "yaw": 0.30}
 def plot_sweep(out: Path, summary: dict) -> Path:
     """``sweep_<what>.png``: the ratios against the swept value for both
     kinds, the issue's bars dashed, the default configuration's value dotted."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tools.mplagg import pyplot
+    plt = pyplot()
     what, rows = summary["what"], summary["rows"]
     section, key = SWEEPS[what][0]
     cfg = load_config("r3_weave")
@@ -543,9 +542,8 @@ def plot_map(out: Path, summary: dict) -> Path:
     no turbulence as the bottom row (the correlation time plays no part in it)."""
     import warnings
 
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tools.mplagg import pyplot
+    plt = pyplot()
     cols = summary["correlation_s"]
     turb = summary["turbulence"]
     cells = summary["cells"]

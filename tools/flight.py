@@ -148,19 +148,42 @@ def free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+STOP_GRACE_S = 10.0     # s of wall time a flight's process has to end after the first SIGINT
+STOP_REPEAT_S = 2.0     # then s between the SIGINTs repeated to one that has not
+
+
 def _stop_children(children: list[subprocess.Popen], backstop_s: float) -> None:
     """A Ctrl-C or an error of this front end: SIGINT to the flight's processes
-    still running (each closes its logs), then wait for them; ``backstop_s``
-    of wall time later, kill what is left (a guard against a hang)."""
+    still running (each closes its logs), then wait for them; one still
+    running ``STOP_GRACE_S`` later gets SIGINT again every ``STOP_REPEAT_S``;
+    ``backstop_s`` of wall time after the first, kill what is left (a guard
+    against a hang).
+
+    Why repeat: a library can swallow an interrupt. One that lands in a C
+    extension's init mid-import comes out as ``ImportError`` (scipy's, under
+    numba's BLAS check while the vehicle loads its kernels); the library's
+    fallback goes on, and the vehicle then waited for a ground that was
+    already stopping (seen on CI: a Ctrl-C of ``quadfl fly`` that hung). The
+    next interrupt lands in our own wait and ends the process. Why only after
+    a grace: a process closing its logs takes milliseconds, and a second
+    interrupt then would cut that short."""
+    t0 = time.monotonic()
     for p in children:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
     for p in children:
-        try:
-            p.wait(timeout=backstop_s)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+        while p.poll() is None:
+            waited = time.monotonic() - t0
+            if waited >= backstop_s:
+                p.kill()
+                p.wait()
+                break
+            try:
+                p.wait(timeout=min(STOP_GRACE_S - waited if waited < STOP_GRACE_S else STOP_REPEAT_S,
+                                   backstop_s - waited))
+            except subprocess.TimeoutExpired:
+                if time.monotonic() - t0 >= STOP_GRACE_S:
+                    p.send_signal(signal.SIGINT)
 
 
 _prctl = None

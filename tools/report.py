@@ -675,9 +675,8 @@ def plot_flight(run_dir: Path, out_png: Path, title: str = "", cfg=None, vlog: V
     ``config.yaml`` (without one: no reference-dependent panels), ``figs`` to
     :func:`summarize` of the run (its strategy and warning head the figure);
     ``ref``: :func:`reference_at` of the truth's times, if already computed."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tools.mplagg import pyplot
+    plt = pyplot()
 
     if cfg is None and (run_dir / "config.yaml").is_file():
         from configs.schema import ConfigError, load_config

@@ -37,9 +37,8 @@ def series(rows: list[dict], x: str, y: str, hue: str | None) -> dict:
 
 
 def plot_sweep(folder: Path, x: str, y: str, hue: str | None = None, png: Path | None = None) -> Path:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tools.mplagg import pyplot
+    plt = pyplot()
     import numpy as np
 
     f = Path(folder) / "results.csv"

@@ -15,9 +15,8 @@ from tools.envelope import interval
 
 def plot_trajectory(traj, cfg, out: Path, title: str, dt: float = 0.01) -> Path:
     """Draw ``traj`` (a trajectory kind) to ``out`` (PNG); returns ``out``."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tools.mplagg import pyplot
+    plt = pyplot()
 
     t0, t1 = interval(traj, cfg)
     ts = np.linspace(t0, t1, max(2, int(round((t1 - t0) / dt)) + 1))

@@ -16,8 +16,8 @@ import argparse  # noqa: E402
 import sys  # noqa: E402
 
 from configs.schema import ConfigError  # noqa: E402
-from tools.cli import (add_link_options, add_version, add_version_to_subcommands, link_overrides,  # noqa: E402
-                       node_config, open_link, run_main, run_node)
+from tools.cli import (add_link_options, add_version, add_version_to_subcommands, interrupt_raised,  # noqa: E402
+                       link_overrides, node_config, open_link, run_main, run_node)
 from tools.procnet import udp_peer_alive  # noqa: E402
 
 
@@ -94,7 +94,7 @@ def main(argv=None) -> int:
         node = VehicleNode(cfg, link, args.out, clock=args.clock, speed=args.speed, gcs=gcs,
                            progress=args.progress,
                            peer_alive=udp_peer_alive if link.kind == "udp" else None,   # serial: the watchdog
-                           supervised=args.supervised, mocap=mocap)
+                           supervised=args.supervised, mocap=mocap, interrupted=interrupt_raised)
     except BaseException:
         link.close()
         raise

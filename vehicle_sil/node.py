@@ -96,8 +96,10 @@ class VehicleNode:
     def __init__(self, cfg: Config, link: Transport, tlog_path: str, clock: str = "lockstep",
                  speed: float | None = None, gcs: tuple[str, int] | None = None,
                  progress: bool = False, peer_alive=None, supervised: bool = False,
-                 mocap: tuple[str, int] | None = None):
+                 mocap: tuple[str, int] | None = None, interrupted=None):
         self.cfg = cfg
+        # () -> bool: a Ctrl-C came, whatever the code it hit made of it (tools.cli.interrupt_raised)
+        self.interrupted = interrupted
         # the link to the ground (mavlink_dialect/transport.py: UDP, a serial line, or nothing in a replay)
         self.link = link
         self.clock = clock
@@ -729,6 +731,10 @@ class VehicleNode:
             k0 = time.perf_counter()
             self.plant_kernel = "numba" if self.plant.use_kernels(kernels.load()) else "python"
             self.kernel_load_s = time.perf_counter() - k0
+            if self.interrupted is not None and self.interrupted():
+                # an interrupt inside a C extension's init comes out as ImportError, which the
+                # kernel load's fallback takes for "no numba": stopped, not a flight to wait for
+                raise KeyboardInterrupt
             if not self.replaying:
                 self.handshake()
             # Move everything alive now (the 1.8 MB generated dialect above all) out of
