@@ -224,6 +224,21 @@ def test_weave_position_is_sample_s_bit_for_bit():
         assert p.tobytes() == r.p_w.tobytes() and psi == r.psi, t
 
 
+def test_weave_sample_per_axis_is_its_vector_form_bit_for_bit():
+    """``Weave.sample`` (per axis in floats, the ground's per-pose path) gives
+    the vector form's p, v, a, j and s to the last bit, before, inside and after
+    the entry ramp: the R3 flights fly the same reference."""
+    traj, _ = traj_of("r3_weave")
+    rng = np.random.default_rng(11)
+    ts = np.concatenate((np.arange(0, 9501) * 0.002, rng.uniform(0.0, 60.0, 5000),
+                         [traj.at, traj.at + traj.ramp, np.nextafter(traj.at, 0.0)]))
+    for t in ts:
+        a, b = traj.sample(float(t)), traj.sample_vector(float(t))
+        for f in ("p_w", "v_w", "a_w", "j_w", "s_w"):
+            assert getattr(a, f).tobytes() == getattr(b, f).tobytes(), (t, f)
+        assert (a.psi, a.psi_dot, a.psi_ddot) == (b.psi, b.psi_dot, b.psi_ddot)
+
+
 def test_ramp_warp_is_a_smooth_start():
     """``_ramp``: s, s', s'', s''', s'''' by central differences inside the
     ramp (same tolerance), ``s' = 0`` before and 1 after, every higher
