@@ -16,6 +16,7 @@ whose uplink is cut for 0.5 s (the failsafe and the recovery).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import subprocess
@@ -35,7 +36,7 @@ FLIGHTS = {
 }
 
 
-def _fly(tree: Path, args: list[str], out: Path) -> Path:
+def fly_in(tree: Path, args: list[str], out: Path) -> Path:
     shutil.rmtree(out, ignore_errors=True)          # a --work folder used before: fly afresh
     env = dict(os.environ, PYTHONPATH=str(tree))
     cmd = [sys.executable, "-m", "tools.quadfl", "fly", *args, "--out", str(out), "--quiet", "--seed", "7"]
@@ -60,19 +61,11 @@ def main(argv=None) -> int:
     ap.add_argument("--work", type=Path, help="folder for the worktree and the runs (default: a temporary one)")
     ap.add_argument("--only", choices=tuple(FLIGHTS), action="append", help="fly only these")
     a = ap.parse_args(argv)
-    work = a.work or Path(tempfile.mkdtemp(prefix="flights-unchanged-"))
-    work.mkdir(parents=True, exist_ok=True)
-    before = work / "before-tree"
-    if not before.exists():
-        r = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(before), a.rev],
-                           capture_output=True, text=True)
-        if r.returncode != 0:
-            raise SystemExit(f"flights_unchanged: cannot check out {a.rev}: {r.stderr.strip()}")
     same = True
-    try:
+    with worktree_of(a.rev, a.work, "flights_unchanged") as (before, work):
         for name in a.only or FLIGHTS:
-            old = truth_records(_fly(before, FLIGHTS[name], work / "before" / name))
-            new = truth_records(_fly(ROOT, FLIGHTS[name], work / "after" / name))
+            old = truth_records(fly_in(before, FLIGHTS[name], work / "before" / name))
+            new = truth_records(fly_in(ROOT, FLIGHTS[name], work / "after" / name))
             if old == new:
                 print(f"{name}: SIM_TRUTH identical ({len(new)} records, "
                       f"{sum(len(b) for _, b in new)} bytes)")
@@ -81,11 +74,27 @@ def main(argv=None) -> int:
             first = next((i for i, (x, y) in enumerate(zip(old, new)) if x != y), min(len(old), len(new)))
             print(f"{name}: SIM_TRUTH DIFFERS ({len(old)} records before, {len(new)} after; "
                   f"first difference at record {first})")
+    return 0 if same else 1
+
+
+@contextlib.contextmanager
+def worktree_of(rev: str, work: Path | None, prog: str):
+    """``(tree, work)``: a git worktree of ``rev`` at ``work/before-tree``; with
+    no ``work``, in a temporary folder, removed afterwards."""
+    folder = work or Path(tempfile.mkdtemp(prefix=f"{prog.replace('_', '-')}-"))
+    folder.mkdir(parents=True, exist_ok=True)
+    before = folder / "before-tree"
+    if not before.exists():
+        r = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(before), rev],
+                           capture_output=True, text=True)
+        if r.returncode != 0:
+            raise SystemExit(f"{prog}: cannot check out {rev}: {r.stderr.strip()}")
+    try:
+        yield before, folder
     finally:
-        if a.work is None:
+        if work is None:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(before)],
                            capture_output=True)
-    return 0 if same else 1
 
 
 if __name__ == "__main__":
