@@ -303,7 +303,8 @@ class LearnedL1Disturbance:
     zero model or an oracle in its place) trains on exactly the pairs it trains
     on in ``fl+issgpr``: nothing of the L1 estimate enters its targets. The L1
     estimator (``est``, an :class:`offboard.l1.L1Estimator` at
-    ``l1.residual_omega_c`` with the filter of ``l1.residual_filter_order``) takes the learned ``f_e`` at each pose as a known
+    ``l1.residual_omega_c`` with the filter of ``l1.residual_filter_order``)
+    takes the learned ``f_e`` at each pose as a known
     input of its state predictor (``known_w``), held with ``u z + g`` over the
     interval that starts at the pose, so its plant model is ``v_dot = u z + g
     + f_learned + sigma_r`` and it estimates the residual ``sigma_r``. Sent:

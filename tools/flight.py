@@ -171,19 +171,21 @@ def _stop_children(children: list[subprocess.Popen], backstop_s: float) -> None:
     for p in children:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
+    kill_at, again_at = t0 + backstop_s, t0 + STOP_GRACE_S
     for p in children:
         while p.poll() is None:
-            waited = time.monotonic() - t0
-            if waited >= backstop_s:
+            now = time.monotonic()
+            if now >= kill_at:
                 p.kill()
                 p.wait()
                 break
+            if now >= again_at:
+                p.send_signal(signal.SIGINT)
+                again_at = now + STOP_REPEAT_S
             try:
-                p.wait(timeout=min(STOP_GRACE_S - waited if waited < STOP_GRACE_S else STOP_REPEAT_S,
-                                   backstop_s - waited))
+                p.wait(timeout=min(again_at, kill_at) - now)
             except subprocess.TimeoutExpired:
-                if time.monotonic() - t0 >= STOP_GRACE_S:
-                    p.send_signal(signal.SIGINT)
+                pass
 
 
 _prctl = None

@@ -53,7 +53,7 @@ from vehicle_sil.law import law_params
 from vehicle_sil import seeds
 from vehicle_sil.link import DelayLine
 from vehicle_sil.link_config import links_from_config
-from vehicle_sil.onboard import (ACCEPTED, ARMED, DISARMED, FAILSAFE, MODE_NAMES, STALE, SYSTEM_STATE, TOO_OLD, FailsafeGains,
+from vehicle_sil.onboard import (ACCEPTED, FAILSAFE, MODE_NAMES, ON_FLOOR, STALE, SYSTEM_STATE, TOO_OLD, FailsafeGains,
                                   Onboard, is_armed, life_params)
 from vehicle_sil.mocap import MocapSchedule, mocap_odometry_fields
 from vehicle_sil.sensors import DifferencedVelocity, NoiseBlock, perturb_quaternion, perturb_rotation
@@ -61,8 +61,6 @@ from vehicle_sil.wind import make_disturbance
 
 LIVENESS_PERIOD_S = 0.25     # s of wall time between checks that a silent ground's process is alive
 
-
-ON_FLOOR = (DISARMED, ARMED)     # modes whose thrust is the rotors' stop or spool-up, not the law's
 
 class VehicleError(RuntimeError):
     """A problem that ends the vehicle process with one clear line."""

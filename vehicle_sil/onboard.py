@@ -80,6 +80,10 @@ MODE_NAMES = {HOLD: "HOLD", FLY: "FLY", FAILSAFE: "FAILSAFE", DISARMED: "DISARME
 SYSTEM_STATE = {HOLD: "ACTIVE", FLY: "ACTIVE", FAILSAFE: "CRITICAL", DISARMED: "STANDBY", ARMED: "ACTIVE",
                 TAKEOFF: "ACTIVE", LAND: "ACTIVE"}
 
+# the modes on the floor: the thrust is the rotors' stop or their spool-up to idle, not the
+# law's command (a thrust of 0 there is no limit reached)
+ON_FLOOR = (DISARMED, ARMED)
+
 _ZERO3 = (0.0, 0.0, 0.0)
 _NO_THRUST = ThrustState(0.0, 0.0, 0.0)
 
