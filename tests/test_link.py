@@ -288,6 +288,39 @@ def test_common_random_numbers_across_loss_settings():
     assert r.random() == a.rng.random() == b.rng.random()   # exactly that many draws
 
 
+@pytest.mark.parametrize("kw", [
+    {},                                                                   # the default 10 ms link
+    {"rate_bytes_s": 5000.0, "overhead_bytes": 6, "queue_limit_bytes": 200},
+    {"blackouts_us": [(20_000, 30_000)], "jitter_dist": "uniform"},       # uniform with j = 0: no jitter
+    {"trace_delays_us": [0, 500, None, 2500], "in_order": False},
+    {"burst_len": 4.0},                                                   # Gilbert-Elliott, loss 0: drawn anyway
+])
+def test_a_direction_whose_draws_cannot_matter_draws_nothing_and_delivers_the_same(kw):
+    """A direction with no jitter, loss, duplication or corruption skips its
+    draws: every packet's fate is the same as with the draws made."""
+    skip = LinkDirection(10_000, rng=rng(3), **kw)
+    draw = LinkDirection(10_000, rng=rng(3), **kw)
+    draw._draws = True
+    pkt = bytes(range(40))
+    for i in range(300):
+        assert skip.transmit_packet(i * 700, pkt) == draw.transmit_packet(i * 700, pkt)
+    assert skip.stats() == draw.stats()
+    assert skip.sent == 300
+    drew = skip.rng.random() != rng(3).random()
+    assert drew == ("burst_len" in kw)
+
+
+def test_a_direction_that_can_be_random_draws_for_every_packet():
+    for kw in ({"jitter_us": 1.0, "jitter_dist": "uniform"}, {"loss": 0.01}, {"duplicate": 0.01}, {"corrupt": 0.01},
+               {"trace_delays_us": [0, 10], "corrupt": 0.5}):
+        d = LinkDirection(1000, rng=rng(4), **kw)
+        for i in range(10):
+            d.deliver(i * 100, 20)
+        r = rng(4)
+        r.random(DRAWS_PER_PACKET * 10)
+        assert d.rng.random() == r.random(), kw
+
+
 # ----------------------------------------------------------------- bandwidth
 
 RATE, OVH, NB = 10_000.0, 10, 40          # air time (40 + 10) / 10000 s = 5000 us

@@ -22,7 +22,10 @@ in the order packets are handed in, from the direction's own injected
 ``numpy.random.Generator``. Each packet consumes exactly :data:`DRAWS_PER_PACKET`
 uniforms in one ``rng.random`` call, whatever happens to it and whatever the
 configuration, so e.g. changing the loss rate does not shift the jitter drawn
-for later packets (common random numbers across configurations).
+for later packets (common random numbers across configurations). A direction
+in which no draw can change anything (no jitter, loss, duplication or
+corruption: a fixed delay, a rate, a trace, blackouts) draws nothing: its
+stream is its own, and no packet's fate reads it (about 1 us a packet saved).
 
 The model of one packet (in this order)
 ---------------------------------------
@@ -134,6 +137,9 @@ __all__ = [
 #: uniforms drawn per packet: [loss/GE, duplicate, jitter,
 #: corrupt, byte, mask (original), corrupt, byte, mask (duplicate)]
 DRAWS_PER_PACKET = 9
+#: the uniforms of a direction whose draws cannot matter (``LinkDirection._draws`` false):
+#: every comparison against a zero probability is false whatever the value
+_NO_DRAWS = (0.0,) * DRAWS_PER_PACKET
 JITTER_DISTS = ("none", "uniform", "exponential", "normal")
 TRACE_HEADER = ("seq", "t_send_us", "t_arrive_us")
 
@@ -372,6 +378,10 @@ class LinkDirection:
             ds = [d for d in self._trace if d is not None]
             trace_min = min(ds) if ds else 0
         self._min_latency_us = self.fixed_latency_us + math.floor(air_min) + trace_min
+        # whether any draw can matter (see Reproducibility); the model's parameters never change
+        jitter = self.jitter_dist != "none" and self.jitter_us != 0.0 and self._trace is None
+        lossy = self._trace is None and (self.loss > 0.0 or self.ge_r is not None)
+        self._draws = jitter or lossy or self.duplicate > 0.0 or self.corrupt > 0.0
         for name in _COUNTERS:
             setattr(self, name, 0)
 
@@ -436,7 +446,7 @@ class LinkDirection:
     def deliver(self, t_send_us: int, nbytes: int) -> list[Delivery]:
         """Copies of one packet of ``nbytes`` sent at ``t_send_us`` (empty: lost)."""
         t_send_us = int(t_send_us)
-        u = self.rng.random(DRAWS_PER_PACKET).tolist()
+        u = self.rng.random(DRAWS_PER_PACKET).tolist() if self._draws else _NO_DRAWS
         self.sent += 1
         self.bytes_sent += nbytes
 

@@ -590,9 +590,14 @@ class VehicleNode:
         ``peer_alive_backstop_s``."""
         aw = self.awaiting
         vp = self.cfg.vehicle_process
+        drained = False
         while aw and (every or aw[0][1] <= t_us):
             if aw[0][2]:
                 aw.pop(0)
+                continue
+            if not drained:
+                drained = True            # read what came first: the answer is usually there
+                self._drain(t_us)
                 continue
             t0 = time.monotonic()
             b0 = time.perf_counter()
@@ -790,8 +795,13 @@ class VehicleNode:
             self.t_us = t_us
             # ---- 1. time: wait for answers (lockstep) or for the wall clock (realtime)
             if lockstep:
-                if self.awaiting and self.awaiting[0][1] <= t_us:
-                    self._wait_answers(t_us)
+                aw = self.awaiting
+                if aw:
+                    # an answer is awaited: what the ground sends meanwhile is read when the
+                    # first one is due (a read of an empty socket costs as much as the law's
+                    # thrust part, and in lockstep nothing read acts before its answer's time)
+                    if aw[0][1] <= t_us:
+                        self._wait_answers(t_us)
                 else:
                     self._drain(t_us)
                 if speed is not None:
