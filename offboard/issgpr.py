@@ -171,7 +171,8 @@ def _load_kernels() -> dict:
     try:
         cache = _cache_dir()
         info["cache_dir"] = cache
-        import numba
+        from configs.jit import import_numba
+        numba = import_numba()          # without its BLAS probe: 0.1 s of the start (configs/jit.py)
 
         from offboard import _issgpr_numba
         kernels = _issgpr_numba.build(cache=cache is not None)

@@ -109,3 +109,23 @@ def test_compiled_mixer_is_the_reference_bit_for_bit(k, yaw_first):
         assert got == (*f, *mixer.speeds(f), sat)
         seen_sat += sat
     assert 1000 < seen_sat < 19000          # both branches were exercised
+
+
+def test_both_processes_kernels_load_without_importing_scipy_linalg_which_stays_importable():
+    """configs/jit.py: numba's BLAS probe (an import of scipy.linalg, 0.1 s of a
+    process's start) is skipped; the kernels of both processes still load, and
+    scipy.linalg imports as before afterwards."""
+    pytest.importorskip("numba")
+    code = (
+        "import sys\n"
+        "from vehicle_sil import kernels\n"
+        "from offboard import issgpr\n"
+        "assert kernels.load() is not None\n"
+        "assert issgpr.kernel_info()['backend'].startswith('numba'), issgpr.kernel_info()\n"
+        "assert 'scipy.linalg' not in sys.modules\n"
+        "import scipy.linalg\n"
+        "assert scipy.linalg.cholesky([[4.0]])[0][0] == 2.0\n"
+        "print('ok')\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       cwd=Path(__file__).resolve().parents[1])
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]

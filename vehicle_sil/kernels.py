@@ -73,6 +73,8 @@ def load():
 def _build():
     import types
 
+    from configs.jit import import_numba
+    import_numba()                      # without its BLAS probe: 0.1 s of the start (configs/jit.py)
     from vehicle_sil import plant_numba as nb
     # one call of each, with the argument types the plants pass (tuples of floats), so
     # that the compile, or the load from the cache, happens here and not in a flight's tick
