@@ -708,7 +708,13 @@ def plot_flight(run_dir: Path, out_png: Path, title: str = "", cfg=None, vlog: V
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")          # no library warning reaches the terminal
         rows = 4 if dist is not None else 3
-        fig, axs = plt.subplots(rows, 3, figsize=(15, 3.1 * rows + 0.9), layout="constrained")
+        height = 3.1 * rows + 0.9
+        fig, axs = plt.subplots(rows, 3, figsize=(15, height))
+        # fixed margins, in inches of this figure: the constrained layout measured every
+        # text's extent, a third of the figure's cost (drawn for each run of an experiment)
+        warn = figs is not None and figs.get("warning")
+        fig.subplots_adjust(left=0.06, right=0.975, wspace=0.4, hspace=0.55, top=1.0 - 0.75 / height,
+                            bottom=(0.75 if warn else 0.5) / height)
         t = tr.t
         # row 0: position against the reference
         for i, lab in enumerate(["x (m, east)", "y (m, north)", "z (m, up)"]):
