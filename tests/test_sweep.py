@@ -216,3 +216,16 @@ def test_one_worker_two_workers_and_ray_give_the_same_table(tmp_path):
     r0 = ref[0]["folder"]
     assert json.loads((outs["ray"] / r0 / "point.json").read_text())["status"] == "ok"
     assert (outs["ray"] / r0 / "config.yaml").is_file()
+
+
+def test_run_figures_that_cannot_be_drawn_are_named_in_one_line_after_all_were_tried(tmp_path):
+    from tools.flight import FlyError
+    from tools.sweep import draw_flight_pngs
+    folders = [tmp_path / "a", tmp_path / "b", tmp_path / "c"]
+    for f in folders:
+        f.mkdir()                                  # no summary.json: nothing to draw from
+    for workers in (1, 2):
+        with pytest.raises(FlyError, match=r"^3 of 3 run figures could not be drawn; first .*/a: "
+                                           r"FileNotFoundError"):
+            draw_flight_pngs(folders, workers)
+    draw_flight_pngs([], 2)                        # nothing missing: nothing to do

@@ -163,8 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "the residual L1's (l1.residual_omega_c, fl+issgpr+l1)")
     e.add_argument("--values", help="r3-sweep: the values, comma-separated")
     e.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True,
-                   help="draw each run folder's flight.png (the default; about 2 s a run, more than an R3 flight's "
-                        "loop: --no-plots skips them, and the experiment's own figures are drawn either way; given to "
+                   help="draw each run folder's flight.png (the default; after the flights, on every core; about a second "
+                        "of CPU a run, more than an R3 flight's loop: --no-plots skips them, and the experiment's own figures are drawn either way; given to "
                         "a finished experiment, draws the missing ones; quadfl plot RUN_DIR draws one)")
     add_backend_options(e)                           # --workers, --backend, --address, --timeout
     d = sub.add_parser("demo", help="fly the paper's R1 step with the defaults and show the result")

@@ -33,6 +33,7 @@ import itertools
 import json
 import os
 import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -463,24 +464,66 @@ def run_experiment(out: Path, name: str, arguments: dict, chains: list[list[Poin
                    timeout_s: float | None = None, progress: bool = True, plots: bool = False) -> list[dict]:
     """Fly an experiment's chains with the engine (resumable, ``results.csv``);
     a failed flight ends the experiment in one line (its table needs them all)
-    once the others have flown. ``plots``: each run's ``flight.png`` too,
-    drawn by the flight, and for the runs already complete that lack one, here
-    (``quadfl experiment --plots``; about 2 s a run, which is why an
-    experiment's own figures do without them). Not part of the definition: the
-    same experiment resumes with or without."""
+    once the others have flown. ``plots``: each run's ``flight.png`` too
+    (``quadfl experiment --plots``; about a second a run, which is why an
+    experiment's own figures do without them): on this machine's backend
+    drawn once the flights are done, every missing one, on all the cores
+    (:func:`draw_flight_pngs`; a flight drawing its own figure held the next
+    one back, on one core); on a cluster's, by each flight where it flies, and
+    here those still missing. Not part of the definition: the same experiment
+    resumes with or without."""
     from dataclasses import replace
 
     from tools.backends import LocalPool
-    from tools.flight import FlyError, draw_flight_png
-    chains = [[replace(p, plot=bool(plots)) for p in c] for c in chains]
+    from tools.flight import FlyError
+    backend = backend or LocalPool(1)
+    remote = bool(plots) and not isinstance(backend, LocalPool)
+    chains = [[replace(p, plot=remote) for p in c] for c in chains]
     defn = {"kind": f"experiment {name}", **arguments,
             "points": [p.id for c in chains for p in c]}
-    rows = run(out, defn, chains, backend or LocalPool(1), timeout_s=timeout_s, label=name, progress=progress)
+    rows = run(out, defn, chains, backend, timeout_s=timeout_s, label=name, progress=progress)
     line = failed_line(rows)
     if line:
         raise FlyError(f"{name}: {line}; the same command again re-flies them")
     if plots:
-        for p in (p for c in chains for p in c):
-            if not (out / p.folder / "flight.png").is_file():
-                draw_flight_png(out / p.folder)
+        todo = [out / p.folder for c in chains for p in c if not (out / p.folder / "flight.png").is_file()]
+        if todo and progress:
+            print(f"{name}: drawing {len(todo)} run figure(s) (flight.png; --no-plots skips them)",
+                  file=sys.stderr, flush=True)
+        draw_flight_pngs(todo)
     return rows
+
+
+def draw_flight_pngs(folders: list[Path], workers: int | None = None) -> None:
+    """Draw the ``flight.png`` of each complete run folder, ``workers``
+    processes at once (default: every core); FlyError naming the first that
+    could not be drawn, once all were tried."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from tools.flight import FlyError, draw_flight_png
+    from tools.mplagg import pyplot
+    if not folders:
+        return
+    workers = min(len(folders), workers or os.cpu_count() or 1)
+    failed = []
+    if workers == 1:
+        for f in folders:
+            try:
+                draw_flight_png(f)
+            except Exception as e:  # noqa: BLE001 - named in the one line below
+                failed.append((f, e))
+    else:
+        # fork: the drawing processes start with this one's imports, matplotlib's among them
+        # (the driver has no thread of its own once its flights are done: tools/progress.py)
+        pyplot()
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as ex:
+            futs = [(f, ex.submit(draw_flight_png, f)) for f in folders]
+            for f, fut in futs:
+                e = fut.exception()
+                if e is not None:
+                    failed.append((f, e))
+    if failed:
+        f, e = failed[0]
+        raise FlyError(f"{len(failed)} of {len(folders)} run figures could not be drawn; first {f}: "
+                       f"{type(e).__name__}: {e}")
