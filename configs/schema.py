@@ -505,11 +505,17 @@ class Config:
 
 # ---------------------------------------------------------------- loading ---
 
+#: libyaml's safe loader where PyYAML was built with it (its wheels are): the same
+#: documents, parsed ten times faster (defaults.yaml: 2.2 against 32 ms); every
+#: process of a flight, its summary and its figure load the configuration
+_SAFE_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
 def parse_yaml(text: str, path, error: type[Exception] = ConfigError):
     """``text`` (read from ``path``) as YAML; malformed YAML is one ``error``
     naming the file and line: ``w.yaml:2: not valid YAML (...)``."""
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_SAFE_LOADER)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f":{mark.line + 1}" if mark is not None else ""
