@@ -253,10 +253,12 @@ def test_ctrl_c_of_a_flight_ends_with_quadfl_interrupted(tmp_path):
     """``quadfl fly`` mid-flight: no traceback from any of the three processes,
     and one 'interrupted' line, quadfl's. (The two children's own lines,
     ``...: interrupted; logs are complete``, repeat it: tools/flight.py keeps
-    them out of the terminal.)"""
-    args = commands(tmp_path)["quadfl"]
+    them out of the terminal.) Paced at real time, so that both interrupts land
+    in the flight's loop whatever the machine's speed: unpaced, its 2 s came to
+    an end within 2 s of wall time once the start-up was fast enough."""
+    args = ["fly", "r1_step", "--duration", "4", "--speed", "1", "--overwrite", "--out"]
     for delay in (1.2, 2.0):
-        code, err = interrupt([PY, "-m", "tools.quadfl", *args[:-1], str(tmp_path / f"run{delay}")], delay)
+        code, err = interrupt([PY, "-m", "tools.quadfl", *args, str(tmp_path / f"run{delay}")], delay)
         check_interrupted("quadfl", code, err, f"quadfl fly, SIGINT after {delay} s")
         lines = err.splitlines()
         assert all(l.split(":")[0] in PROGS for l in lines), err
