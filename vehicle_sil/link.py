@@ -548,6 +548,11 @@ class DelayLine:
     def next_time(self) -> int | None:
         return self._heap[0][0] if self._heap else None
 
+    def due(self, t_us: int) -> bool:
+        """Whether a packet arrives at or before ``t_us`` (the 500 Hz loop asks every tick)."""
+        h = self._heap
+        return bool(h) and h[0][0] <= t_us
+
     def pop_due(self, t_us: int) -> list[Any]:
         out = []
         h = self._heap

@@ -270,7 +270,7 @@ class VehicleNode:
                         self.mocap_sock.sendto(buf, self.mocap)
                     except OSError:
                         pass
-        if self.clock == "lockstep" and self.down_line.next_time() is not None and self.down_line.next_time() <= t_us:
+        if self.clock == "lockstep" and self.down_line.due(t_us):
             # the ground must see the poses and the states in the order they reach it, though
             # they come on two sockets: before a downlink packet arriving now is sent, every
             # pose that reached the ground by now is answered (received, hence processed)
@@ -789,6 +789,11 @@ class VehicleNode:
             # instant (the vehicle's clock is perf_counter from wall0)
             self.mocap_sched.clock_origin_us = time.monotonic_ns() // 1000 - int((time.perf_counter() - wall0) * 1e6)
         thr_on = False          # the thrust command was at a limit last period
+        up_due = self.up_line.due
+        down_due = self.down_line.due
+        pose_div = self.pose_div
+        gcs_sock = self.gcs_sock
+        u_sat = self.u_sat      # the thrust the actuators achieved last period if they saturated
         sat_on = False          # the mixer saturated last period
         for k in range(n_ticks + 1):
             t_us = k * tick
@@ -832,10 +837,10 @@ class VehicleNode:
                     self._wait_answers(t_us, every=True)
                 break
             # ---- 2. uplink deliveries
-            if self.up_line.next_time() is not None and self.up_line.next_time() <= t_us:
+            if up_due(t_us):
                 self._deliver(t_us)
             # ---- 3. pose and downlink
-            if k % self.pose_div == 0:
+            if k % pose_div == 0:
                 self._sample_pose(t_us)
             if k % hb_div == 0:
                 self._send_down(self._heartbeat())
@@ -844,9 +849,9 @@ class VehicleNode:
                     print(f"vehicle-sil: t = {t_us / 1e6:.0f} / {cfg.duration:g} s", file=sys.stderr)
             if mocap_line is not None:
                 self._mocap_tick(t_us)
-            if self.down_line.next_time() is not None and self.down_line.next_time() <= t_us:
+            if down_due(t_us):
                 self._send_due(t_us)
-            if self.gcs_sock is not None and k % gcs_div == 0:
+            if gcs_sock is not None and k % gcs_div == 0:
                 self._gcs_out(t_us)
                 self._drain_gcs()
             # ---- 4. sense and control
@@ -857,7 +862,7 @@ class VehicleNode:
             omega_b = (w[0] + nb[0], w[1] + nb[1], w[2] + nb[2])
             q_est = perturb_quaternion(plant.q_wb, nb[3], nb[4], nb[5]) if cascaded else None
             mode = onboard.mode
-            u_cmd, alpha_b = control(t_us, R_est, omega_b, q_est, plant, self.u_sat)
+            u_cmd, alpha_b = control(t_us, R_est, omega_b, q_est, plant, u_sat)
             if onboard.mode != mode:
                 self._announce_mode()
             if 0.0 < u_cmd < u_max or onboard.mode in ON_FLOOR:     # stopped or spooling: not the law's limit
@@ -874,14 +879,15 @@ class VehicleNode:
             f_ext = disturbance.force_w(t_us * 1e-6, p, v, R_true)
             plant.step(dt, u_cmd, alpha_b, f_ext)
             if plant.saturated:
-                self.u_sat = plant.achieved_u
+                u_sat = plant.achieved_u
                 c.mixer_sat_ticks += 1
                 if not sat_on:
                     sat_on = True
                     c.mixer_sat_entries += 1
             else:
-                self.u_sat = None
+                u_sat = None
                 sat_on = False
+        self.u_sat = u_sat
         self.wall_end = time.perf_counter()
         self.cpu_end = time.process_time()
 
