@@ -100,16 +100,21 @@ def test_a_changed_definition_is_refused_and_a_failing_point_is_a_row(tmp_path):
     row with status failed and its reason, the others fly, the exit code is 1.
     The same folder with another grid is refused in one line."""
     out = tmp_path / "s"
-    p = quadfl("sweep", "r1_step", "--grid", "link.uplink.loss=0,5", *SHORT, "--out", str(out), "--workers", "2")
+    p = quadfl("sweep", "r1_step", "--grid", "link.uplink.loss=0,5", *SHORT, "--out", str(out), "--workers", "2",
+               "--plots")
     assert p.returncode == 1, p.stderr
     rows = table(out)
     assert [r["link.uplink.loss"] for r in rows] == ["0", "5"]
     ok, bad = rows
     assert ok["status"] == "ok" and float(ok["step.max_cross_track_m"]) > 0
+    # --plots: the flown point's figure, drawn once the flights were done; none for the failed one
+    assert (out / ok["folder"] / "flight.png").stat().st_size > 10000
+    assert not (out / bad["folder"] / "flight.png").exists()
     assert bad["status"] == "failed" and "loss" in bad["error"] and bad["step.max_cross_track_m"] == ""
     assert "1 of 2 flights failed" in p.stderr and "Traceback" not in p.stderr
     assert json.loads((out / "sweep.json").read_text())["definition"]["grid"] == {"link.uplink.loss": [0, 5]}
-    p = quadfl("sweep", "r1_step", "--grid", "link.uplink.loss=0,0.1", *SHORT, "--out", str(out), timeout=60)
+    p = quadfl("sweep", "r1_step", "--grid", "link.uplink.loss=0,0.1", *SHORT, "--out", str(out), "--plots",
+               timeout=60)
     lines = p.stderr.splitlines()
     assert p.returncode == 2 and len(lines) == 1 and "another definition (differs in: grid)" in lines[0], p.stderr
     assert len(table(out)) == 2

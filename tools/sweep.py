@@ -331,13 +331,25 @@ def write_results(out: Path, points: list[Point]) -> list[dict]:
 def run(out: Path, defn: dict, chains: list[list[Point]], backend, overwrite: bool = False,
         timeout_s: float | None = None, label: str = "sweep", progress: bool = True) -> list[dict]:
     """Fly every incomplete point of ``chains`` into ``out`` (opened for
-    ``defn``), the table kept up to date; the rows, in the definition's order."""
+    ``defn``), the table kept up to date; the rows, in the definition's order.
+
+    The ``flight.png`` of each point with ``plot``: on this machine's backend
+    drawn once the flights are done, every complete one that lacks it, on all
+    the cores (:func:`draw_flight_pngs`; a flight drawing its own held the
+    next one back, on one core); on a cluster's, by each flight where it
+    flies, and here those still missing."""
+    from dataclasses import replace
+
+    from tools.backends import LocalPool
     from tools.progress import Progress
 
     points = [p for c in chains for p in c]
     if len({p.folder for p in points}) != len(points):
         raise ConfigError("two points of the sweep would share a folder (a value given twice?)")
     open_dir(out, defn, points, overwrite)
+    figures = [p for p in points if p.plot]
+    if isinstance(backend, LocalPool):
+        chains = [[replace(p, plot=False) for p in c] for c in chains]
     tasks = []
     for c in chains:
         todo = [i for i, p in enumerate(c) if not complete(out, p)]
@@ -364,7 +376,12 @@ def run(out: Path, defn: dict, chains: list[list[Point]], backend, overwrite: bo
     finally:
         if bar:
             bar.close()
-    return write_results(out, points)
+    rows = write_results(out, points)
+    todo = [out / p.folder for p in figures if complete(out, p) and not (out / p.folder / "flight.png").is_file()]
+    if todo and progress:
+        print(f"{label}: drawing {len(todo)} run figure(s) (flight.png)", file=sys.stderr, flush=True)
+    draw_flight_pngs(todo)
+    return rows
 
 
 def failed_line(rows: list[dict]) -> str | None:
@@ -400,7 +417,8 @@ def add_commands(sub) -> None:
     s.add_argument("--out", type=Path, help="the sweep's folder (default: a new runs/sweep-<scenario>-<time>); "
                    "the same command on it again resumes")
     s.add_argument("--overwrite", action="store_true", help="empty the --out folder first")
-    s.add_argument("--plots", action="store_true", help="draw each run's flight.png too (slower)")
+    s.add_argument("--plots", action="store_true", help="draw each run's flight.png too (about a second of CPU a "
+                   "run, drawn once the flights are done, on every core)")
     s.add_argument("--x", help="plot: the key along x")
     s.add_argument("--y", help="plot: the figure (a results.csv column) along y")
     s.add_argument("--hue", help="plot: a key drawn as one line per value")
@@ -466,31 +484,20 @@ def run_experiment(out: Path, name: str, arguments: dict, chains: list[list[Poin
     a failed flight ends the experiment in one line (its table needs them all)
     once the others have flown. ``plots``: each run's ``flight.png`` too
     (``quadfl experiment --plots``; about a second a run, which is why an
-    experiment's own figures do without them): on this machine's backend
-    drawn once the flights are done, every missing one, on all the cores
-    (:func:`draw_flight_pngs`; a flight drawing its own figure held the next
-    one back, on one core); on a cluster's, by each flight where it flies, and
-    here those still missing. Not part of the definition: the same experiment
-    resumes with or without."""
+    experiment's own figures do without them), drawn as :func:`run` draws
+    them, also those missing from runs already complete. Not part of the
+    definition: the same experiment resumes with or without."""
     from dataclasses import replace
 
     from tools.backends import LocalPool
     from tools.flight import FlyError
-    backend = backend or LocalPool(1)
-    remote = bool(plots) and not isinstance(backend, LocalPool)
-    chains = [[replace(p, plot=remote) for p in c] for c in chains]
+    chains = [[replace(p, plot=bool(plots)) for p in c] for c in chains]
     defn = {"kind": f"experiment {name}", **arguments,
             "points": [p.id for c in chains for p in c]}
-    rows = run(out, defn, chains, backend, timeout_s=timeout_s, label=name, progress=progress)
+    rows = run(out, defn, chains, backend or LocalPool(1), timeout_s=timeout_s, label=name, progress=progress)
     line = failed_line(rows)
     if line:
         raise FlyError(f"{name}: {line}; the same command again re-flies them")
-    if plots:
-        todo = [out / p.folder for c in chains for p in c if not (out / p.folder / "flight.png").is_file()]
-        if todo and progress:
-            print(f"{name}: drawing {len(todo)} run figure(s) (flight.png; --no-plots skips them)",
-                  file=sys.stderr, flush=True)
-        draw_flight_pngs(todo)
     return rows
 
 

@@ -262,8 +262,7 @@ class VehicleNode:
     def _mocap_tick(self, t_us: int) -> None:
         """Send the motion-capture samples due now; in lockstep, before a downlink
         packet goes, wait for the answers to the samples that reached the ground."""
-        nt = self.mocap_line.next_time()
-        if nt is not None and nt <= t_us:
+        if self.mocap_line.due(t_us):
             for buf in self.mocap_line.pop_due(t_us):
                 if self.mocap_sock is not None:
                     try:
