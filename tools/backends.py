@@ -73,6 +73,8 @@ def _pool_worker_init() -> None:
     die_with_parent(signal.SIGTERM)
     if os.getppid() == 1:                # the driver died before the line above
         os._exit(143)
+    from tools import forkstart
+    forkstart.preload()                  # each flight's processes forked from here (tools/forkstart.py)
 
 
 class _Timeout(Exception):

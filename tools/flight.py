@@ -219,8 +219,12 @@ def _start_child(cmd: list[str], env: dict, show, children: list[subprocess.Pope
     """One of a flight's two processes, in its own process group, killed with this
     one (:func:`_die_with_parent`); its stderr shown through ``show`` and kept.
     Returns the process, its stderr lines so far and the thread reading them."""
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                         process_group=0, preexec_fn=_arm_death_signal())
+    from tools import forkstart
+    if forkstart.ready():           # a sweep's pool worker: forked, its imports and kernels loaded
+        p = forkstart.start(cmd, env)
+    else:
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                             process_group=0, preexec_fn=_arm_death_signal())
     children.append(p)
     err: list[str] = []
     t = threading.Thread(target=_forward, args=(p.stderr, show, sys.stderr, err), daemon=True)
