@@ -173,8 +173,11 @@ class LearnedDisturbance:
         ``psi_ddot`` is the caller's (the ground passes the reference's: the
         pose carries no angular acceleration).
         """
-        self.train(t, p_w, v_w, q_wb, u, fresh)
-        self.predict_at(t, p_w, v_w, q_wb, u, u_dot, omega_b, psi_ddot)
+        # the attitude's rows and the pose's floats made once, for both halves
+        rows = _rot_rows(q_wb)
+        p, v = np.asarray(p_w, float).tolist(), np.asarray(v_w, float).tolist()
+        self._train(t, p, v, rows, u, fresh)
+        self._predict_at(p, v, rows, u, u_dot, omega_b, psi_ddot)
 
     def train(self, t, p_w, v_w, q_wb, u, fresh=True) -> None:
         """Append this pose (with its thrust ``u``) to the history and train on
@@ -183,16 +186,24 @@ class LearnedDisturbance:
         Per pose arithmetic on 3-vectors in Python floats (a numpy call on three
         numbers costs ~1 us, a float operation ~30 ns), in the order the numpy
         expressions had: the same numbers."""
+        if u is None:
+            self.hist.clear()
+            return
+        self._train(t, np.asarray(p_w, float).tolist(), np.asarray(v_w, float).tolist(), _rot_rows(q_wb), u,
+                    fresh)
+
+    def _train(self, t, p, v, rows, u, fresh) -> None:
+        """:meth:`train` on the pose's position and velocity as lists of floats and
+        its attitude as :func:`_rot_rows`."""
         if not fresh or u is None:
             self.hist.clear()
         if u is None:
             return
-        rows = _rot_rows(q_wb)
         psi = float(np.arctan2(rows[1][0], rows[0][0])) if self.yaw else 0.0     # only pv_yaw uses it
         g0, g1, g2 = self._g
         acc = (u * rows[0][2] + g0, u * rows[1][2] + g1, u * rows[2][2] + g2)     # u z + g
         hist = self.hist
-        hist.append((t, np.asarray(p_w, float).tolist(), np.asarray(v_w, float).tolist(), acc, psi))
+        hist.append((t, p, v, acc, psi))
         # train on the oldest sample at least dT back
         while len(hist) >= 2 and t - hist[1][0] >= self.dT - 1e-9:
             hist.popleft()
@@ -225,8 +236,11 @@ class LearnedDisturbance:
         rest, ``xi_dot0 = (v, u z + g, ...)`` and ``xi_ddot0 = (u z + g, u_dot z +
         u z_dot, ...)``, and chains them in one call. 3-vectors in Python floats
         as in :meth:`train`; ``R omega_b`` stays numpy's."""
-        rows = _rot_rows(q_wb)
-        p, v = np.asarray(p_w, float).tolist(), np.asarray(v_w, float).tolist()
+        self._predict_at(np.asarray(p_w, float).tolist(), np.asarray(v_w, float).tolist(), _rot_rows(q_wb), u,
+                         u_dot, omega_b, psi_ddot)
+
+    def _predict_at(self, p, v, rows, u, u_dot, omega_b, psi_ddot) -> None:
+        """:meth:`predict_at` on lists of floats and :func:`_rot_rows` (as :meth:`_train`)."""
         if self.yaw:
             psi = float(np.arctan2(rows[1][0], rows[0][0]))
             sp, cp = math.sin(psi), math.cos(psi)
@@ -250,7 +264,7 @@ class LearnedDisturbance:
             xdd0 = np.array(a0 + j0 + [-sp * pd ** 2 + cp * psi_ddot, -cp * pd ** 2 - sp * psi_ddot])
         else:
             xd0, xdd0 = np.array(v + a0), np.array(a0 + j0)
-        self.out = self.model.chain_pv(xi, xd0, xdd0)
+        self.out = self.model.chain_pv(xi, xd0, xdd0, in_place=True)     # both made here
 
     def predict(self):
         return self.out

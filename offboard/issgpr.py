@@ -523,7 +523,8 @@ class ISSGPR:
         (compiled, with numba); this is its numpy reference."""
         return Jet(self, self._check_xi(xi, (self.n_inputs,)))
 
-    def chain_pv(self, xi, xi_dot0, xi_ddot0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def chain_pv(self, xi, xi_dot0, xi_ddot0, in_place: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``f``, ``f_dot``, ``f_ddot`` at one input whose derivatives depend on
         ``f`` itself, as the ground's do: for inputs that begin with ``(p, v)``
         (``features_pv``, ``features_pv_yaw``) and 3 outputs, ``xi_dot = (v, a,
@@ -538,11 +539,16 @@ class ISSGPR:
 
         The numbers of ``jet(xi)`` with ``rate`` and ``accel`` so chained (the
         numpy reference computes exactly that), in one compiled call when the
-        kernels are loaded. ``xi_dot0`` and ``xi_ddot0`` are not modified.
+        kernels are loaded. ``xi_dot0`` and ``xi_ddot0`` are not modified,
+        unless ``in_place``: then, given as float64 arrays, they are completed in
+        place (they come back as ``xi_dot`` and ``xi_ddot``), sparing their
+        copies to a caller that made them for this call.
 
         Parameters
         ----------
         xi, xi_dot0, xi_ddot0 : array_like, shape (d,), d >= 6
+        in_place : bool
+            Complete ``xi_dot0`` and ``xi_ddot0`` in place rather than in copies.
 
         Returns
         -------
@@ -553,8 +559,10 @@ class ISSGPR:
             raise ValueError(f"chain_pv needs 3 outputs and inputs beginning with (p, v) (d >= 6); "
                              f"this model has {self.n_outputs} outputs and d = {d}")
         xi = self._check_xi(xi, (d,))
-        xd = np.array(self._check_xi(xi_dot0, (d,), "xi_dot0"))          # copies: completed below
-        xdd = np.array(self._check_xi(xi_ddot0, (d,), "xi_ddot0"))
+        xd = self._check_xi(xi_dot0, (d,), "xi_dot0")             # completed below: copied unless in_place
+        xdd = self._check_xi(xi_ddot0, (d,), "xi_ddot0")
+        if not in_place:
+            xd, xdd = np.array(xd), np.array(xdd)
         k = _kernels()
         if k is not None:
             out = np.empty((3, 3))
