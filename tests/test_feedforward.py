@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from configs.schema import load_config
-from offboard.feedforward import snap_ff
+from offboard.feedforward import snap_ff, snap_ff_vector
 from offboard.trajectory import Reference
 
 
@@ -127,3 +127,17 @@ def test_on_the_reference_without_disturbance_s_ff_is_the_reference_feedforward(
     np.testing.assert_allclose(s, 190.0 * ref.a_w + 25.0 * ref.j_w + ref.s_w, rtol=1e-15, atol=1e-13)
     hover = ref_of((0, 0, 1.5), Z, Z, Z, Z)
     np.testing.assert_array_equal(snap_ff(np.array([0, 0, 1.5]), Z, hover, k1, k2, 190.0, 25.0, Z, Z, Z), Z)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_the_per_axis_floats_are_the_vector_form_bit_for_bit(seed):
+    """``snap_ff`` (per axis in Python floats) gives the bits of its vector
+    form ``snap_ff_vector`` (the numpy expression it replaced), over random
+    inputs of mixed magnitudes: the same operations in the same order."""
+    rng = np.random.default_rng(seed)
+    x = [rng.normal(0, 1, 3) * 10.0 ** rng.integers(-3, 4, 3) for _ in range(10)]
+    ref = ref_of(*x[2:7])
+    k1, k2 = rng.uniform(0, 2000, 3), rng.uniform(0, 1200, 3)
+    k3, k4 = float(rng.uniform(0, 200)), float(rng.uniform(0, 30))
+    args = (x[0], x[1], ref, k1, k2, k3, k4, x[7], x[8], x[9])
+    assert snap_ff(*args).tobytes() == snap_ff_vector(*args).tobytes()
