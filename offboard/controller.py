@@ -43,6 +43,13 @@ class Reply:
     ref: Reference
     attitude: tuple | None = None
 
+    def __init__(self, t_usec, s_ff_w, yaw_ref, f_e, f_e_dot, f_e_ddot, ref, attitude=None):
+        # stored straight in the instance's dict, as offboard.trajectory.Reference (why there)
+        d = self.__dict__
+        d["t_usec"], d["s_ff_w"], d["yaw_ref"], d["f_e"], d["f_e_dot"], d["f_e_ddot"] = (
+            t_usec, s_ff_w, yaw_ref, f_e, f_e_dot, f_e_ddot)
+        d["ref"], d["attitude"] = ref, attitude
+
 
 class GroundController:
     def __init__(self, cfg: Config):

@@ -28,6 +28,11 @@ class Pose:
     q_wb: np.ndarray       # w, x, y, z: body FLU -> world ENU
     omega_b: np.ndarray    # rad/s, body FLU
 
+    def __init__(self, t_usec, p_w, v_w, q_wb, omega_b):
+        # stored straight in the instance's dict, as offboard.trajectory.Reference (why there)
+        d = self.__dict__
+        d["t_usec"], d["p_w"], d["v_w"], d["q_wb"], d["omega_b"] = t_usec, p_w, v_w, q_wb, omega_b
+
 
 class PoseSource(Protocol):
     def accept(self, msg) -> Pose | None:

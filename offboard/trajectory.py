@@ -46,6 +46,14 @@ class Reference:
     psi_dot: float
     psi_ddot: float
 
+    def __init__(self, p_w, v_w, a_w, j_w, s_w, psi, psi_dot, psi_ddot):
+        # the fields stored straight in the instance's dict: the generated __init__ of a frozen
+        # dataclass sets each through object.__setattr__, 2.3 us a reference against 1.0
+        # (tests/test_trajectory.py checks this one against the fields)
+        d = self.__dict__
+        d["p_w"], d["v_w"], d["a_w"], d["j_w"], d["s_w"] = p_w, v_w, a_w, j_w, s_w
+        d["psi"], d["psi_dot"], d["psi_ddot"] = psi, psi_dot, psi_ddot
+
 
 @dataclass(frozen=True)
 class Segment:

@@ -445,3 +445,28 @@ def test_the_weave_segments_are_its_circuits():
     for k, s in enumerate(segs[1:-1], start=1):     # circuit k ends where tau reaches k circuits
         assert tr.tau(s.t_end) == pytest.approx(k * tr.CIRCUIT_S, abs=1e-12)
     assert segs[-1].t_end - segs[-1].t_start == pytest.approx(19.0 - 2.0 - 3 * tr.CIRCUIT_S, abs=1e-12)
+
+
+def test_the_hand_written_inits_of_the_per_pose_dataclasses_are_the_generated_ones():
+    """``Reference``, ``Pose`` and ``Reply`` write their fields straight into
+    the instance's dict (cheaper than a frozen dataclass's generated
+    ``__init__``): their parameters are the fields, in order, with the same
+    defaults, each stored under its name; and the instances stay frozen."""
+    import dataclasses
+    import inspect
+
+    from offboard.controller import Reply
+    from offboard.pose_source import Pose
+
+    for cls in (Reference, Pose, Reply):
+        fields = dataclasses.fields(cls)
+        params = list(inspect.signature(cls.__init__).parameters.values())[1:]
+        assert [p.name for p in params] == [f.name for f in fields], cls
+        assert [p.default for p in params] == [inspect.Parameter.empty if f.default is dataclasses.MISSING
+                                               else f.default for f in fields], cls
+        values = [object() for _ in fields]
+        x = cls(*values)
+        assert [getattr(x, f.name) for f in fields] == values
+        assert vars(x) == {f.name: v for f, v in zip(fields, values)}
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(x, fields[0].name, 1)
