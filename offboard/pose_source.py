@@ -48,18 +48,15 @@ class OdometryPoseSource:
     def accept(self, msg) -> Pose | None:
         if msg.get_type() != "ODOMETRY":
             return None
-        vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz, *msg.q,
-                msg.rollspeed, msg.pitchspeed, msg.yawspeed)
-        if not all(math.isfinite(v) for v in vals):
+        p = (msg.x, msg.y, msg.z)
+        v = (msg.vx, msg.vy, msg.vz)
+        q = msg.q
+        w = (msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+        if not all(map(math.isfinite, (*p, *v, *q, *w))):
             self.rejected += 1
             return None
-        return Pose(
-            t_usec=int(msg.time_usec),
-            p_w=np.array(frames.ned_to_enu((msg.x, msg.y, msg.z))),
-            v_w=np.array(frames.ned_to_enu((msg.vx, msg.vy, msg.vz))),
-            q_wb=np.array(frames.q_ned_frd_to_enu_flu(tuple(msg.q))),
-            omega_b=np.array(frames.frd_to_flu((msg.rollspeed, msg.pitchspeed, msg.yawspeed))),
-        )
+        return Pose(int(msg.time_usec), np.array(frames.ned_to_enu(p)), np.array(frames.ned_to_enu(v)),
+                    np.array(frames.q_ned_frd_to_enu_flu(q)), np.array(frames.frd_to_flu(w)))
 
 
 MAV_ESTIMATOR_TYPE_MOCAP = 6    # common.xml MAV_ESTIMATOR_TYPE (tests check it against the dialect)
