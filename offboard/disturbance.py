@@ -250,9 +250,11 @@ class LearnedDisturbance:
         if not self.dynamics or u is None:
             self.out = (self.model.predict(xi)[0], _Z3, _Z3)
             return
-        R = np.array(rows)
-        wx, wy, wz = (R @ np.asarray(omega_b, float)).tolist() if omega_b is not None else (0.0, 0.0, 0.0)
-        z0, z1, z2 = rows[0][2], rows[1][2], rows[2][2]
+        (r00, r01, z0), (r10, r11, z1), (r20, r21, z2) = rows
+        # one flat array reshaped (half the cost of numpy's nested conversion); R.dot is R @ (the
+        # same BLAS gemv) without matmul's dispatch
+        R = np.array((r00, r01, z0, r10, r11, z1, r20, r21, z2)).reshape(3, 3)
+        wx, wy, wz = R.dot(np.asarray(omega_b, float)).tolist() if omega_b is not None else (0.0, 0.0, 0.0)
         zd = (wy * z2 - wz * z1, wz * z0 - wx * z2, wx * z1 - wy * z0)      # z_dot = omega_w x z
         g0, g1, g2 = self._g
         a0 = [u * z0 + g0, u * z1 + g1, u * z2 + g2]                        # eq. acc without f_e
