@@ -201,6 +201,7 @@ class Weave:
         self._c = self.c.tolist()
         A, w = self.AMP, self.FREQ
         self._A = A.tolist()
+        self._w = w.tolist()
         # the vector form's coefficients, computed by numpy as it computes them (its w ** 4
         # is not Python's: 2.0735999999999994 against 2.0736)
         self._k = [x.tolist() for x in (A * w, -A * w ** 2, -A * w ** 3, A * w ** 4)]
@@ -243,7 +244,8 @@ class Weave:
         binds the two), at a third of the cost of its twenty small-array
         operations per pose (8.6 against 26.6 us, measured in process)."""
         s, s1, s2, s3, s4 = _ramp(t, self.at, self.ramp)
-        ph = self.FREQ * s
+        w0, w1, w2 = self._w
+        ph = np.array((w0 * s, w1 * s, w2 * s))          # FREQ * s, without numpy's scalar handling
         sn = np.sin(ph).tolist()
         cs = np.cos(ph).tolist()
         c = self._c
