@@ -250,6 +250,7 @@ class Weave:
         cs = np.cos(ph).tolist()
         c = self._c
         s1_2, s1_3, s1_4 = s1 ** 2, s1 ** 3, s1 ** 4
+        e4 = 3 * s2 ** 2 + 4 * s1 * s3             # the same in every axis
         p, v, a, j, q = [], [], [], [], []
         k1, k2, k3, k4 = self._k
         for i in range(3):
@@ -262,7 +263,7 @@ class Weave:
             v.append(d1 * s1)
             a.append(d2 * s1_2 + d1 * s2)
             j.append(d3 * s1_3 + 3 * d2 * s1 * s2 + d1 * s3)
-            q.append(d4 * s1_4 + 6 * d3 * s1_2 * s2 + d2 * (3 * s2 ** 2 + 4 * s1 * s3) + d1 * s4)
+            q.append(d4 * s1_4 + 6 * d3 * s1_2 * s2 + d2 * e4 + d1 * s4)
         return Reference(np.array(p), np.array(v), np.array(a), np.array(j), np.array(q), self.psi, 0.0, 0.0)
 
     def sample_vector(self, t: float) -> Reference:
