@@ -150,6 +150,26 @@ def test_same_seed_and_data_give_bit_identical_models(use, compiled):
 
 
 @pytest.mark.parametrize("compiled", [True, False])
+def test_chain_pv_in_place_gives_the_same_numbers_and_completes_its_inputs(use, compiled):
+    """``chain_pv(..., in_place=True)`` (the ground's call, on arrays it made for
+    it): bit for bit the numbers of the copying call, and ``xi_dot0``,
+    ``xi_ddot0`` come back completed: ``xd0 + (0, f)``, ``xdd0 + (f, f_dot)``."""
+    use(compiled)
+    rng = np.random.default_rng(8)
+    for d in (6, 8):
+        m = ISSGPR(n_features=30, length_scales=(1.0,) * d, seed=2)
+        m.update(rng.uniform(-1, 1, (100, d)), rng.standard_normal((100, 3)))
+        xi, xd0, xdd0 = rng.uniform(-1, 1, (3, d))
+        want = m.chain_pv(xi, xd0, xdd0)
+        xd, xdd = xd0.copy(), xdd0.copy()
+        got = m.chain_pv(xi, xd, xdd, in_place=True)
+        for u, v in zip(got, want):
+            assert u.tobytes() == v.tobytes()
+        f, fd, _ = want
+        np.testing.assert_array_equal(xd, np.concatenate((xd0[:3], xd0[3:6] + f, xd0[6:])))
+        np.testing.assert_array_equal(xdd, np.concatenate((xdd0[:3] + f, xdd0[3:6] + fd, xdd0[6:])))
+
+@pytest.mark.parametrize("compiled", [True, False])
 def test_chain_pv_is_the_jet_chained_through_acceleration_and_jerk(use, compiled):
     """``chain_pv(xi, xd0, xdd0)``: f at xi; xi_dot = xd0 + (0, f); xi_ddot =
     xdd0 + (f, f_dot) (the ground's eqs. acc and jerk) -- with the numpy path
