@@ -46,6 +46,14 @@ class Reference:
     psi_dot: float
     psi_ddot: float
 
+    def __init__(self, p_w, v_w, a_w, j_w, s_w, psi, psi_dot, psi_ddot):
+        # the fields stored straight in the instance's dict: the generated __init__ of a frozen
+        # dataclass sets each through object.__setattr__, 2.3 us a reference against 1.0
+        # (tests/test_trajectory.py checks this one against the fields)
+        d = self.__dict__
+        d["p_w"], d["v_w"], d["a_w"], d["j_w"], d["s_w"] = p_w, v_w, a_w, j_w, s_w
+        d["psi"], d["psi_dot"], d["psi_ddot"] = psi, psi_dot, psi_ddot
+
 
 @dataclass(frozen=True)
 class Segment:
@@ -193,6 +201,7 @@ class Weave:
         self._c = self.c.tolist()
         A, w = self.AMP, self.FREQ
         self._A = A.tolist()
+        self._w = w.tolist()
         # the vector form's coefficients, computed by numpy as it computes them (its w ** 4
         # is not Python's: 2.0735999999999994 against 2.0736)
         self._k = [x.tolist() for x in (A * w, -A * w ** 2, -A * w ** 3, A * w ** 4)]
@@ -235,11 +244,13 @@ class Weave:
         binds the two), at a third of the cost of its twenty small-array
         operations per pose (8.6 against 26.6 us, measured in process)."""
         s, s1, s2, s3, s4 = _ramp(t, self.at, self.ramp)
-        ph = self.FREQ * s
+        w0, w1, w2 = self._w
+        ph = np.array((w0 * s, w1 * s, w2 * s))          # FREQ * s, without numpy's scalar handling
         sn = np.sin(ph).tolist()
         cs = np.cos(ph).tolist()
         c = self._c
         s1_2, s1_3, s1_4 = s1 ** 2, s1 ** 3, s1 ** 4
+        e4 = 3 * s2 ** 2 + 4 * s1 * s3             # the same in every axis
         p, v, a, j, q = [], [], [], [], []
         k1, k2, k3, k4 = self._k
         for i in range(3):
@@ -252,7 +263,7 @@ class Weave:
             v.append(d1 * s1)
             a.append(d2 * s1_2 + d1 * s2)
             j.append(d3 * s1_3 + 3 * d2 * s1 * s2 + d1 * s3)
-            q.append(d4 * s1_4 + 6 * d3 * s1_2 * s2 + d2 * (3 * s2 ** 2 + 4 * s1 * s3) + d1 * s4)
+            q.append(d4 * s1_4 + 6 * d3 * s1_2 * s2 + d2 * e4 + d1 * s4)
         return Reference(np.array(p), np.array(v), np.array(a), np.array(j), np.array(q), self.psi, 0.0, 0.0)
 
     def sample_vector(self, t: float) -> Reference:
