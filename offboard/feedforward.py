@@ -43,6 +43,7 @@ def snap_ff(p_w: np.ndarray, v_w: np.ndarray, ref: Reference, k1: np.ndarray, k2
                      -g1 * (p1 - P1) - h1 * (v1 - V1) + k3 * (a1 - f1) + k4 * (j1 - d1) + s1 - e1,
                      -g2 * (p2 - P2) - h2 * (v2 - V2) + k3 * (a2 - f2) + k4 * (j2 - d2) + s2 - e2))
 
+
 def snap_ff_vector(p_w: np.ndarray, v_w: np.ndarray, ref: Reference, k1: np.ndarray, k2: np.ndarray,
                    k3: float, k4: float, f_e: np.ndarray, f_e_dot: np.ndarray, f_e_ddot: np.ndarray
                    ) -> np.ndarray:
