@@ -111,6 +111,38 @@ def test_compiled_mixer_is_the_reference_bit_for_bit(k, yaw_first):
     assert 1000 < seen_sat < 19000          # both branches were exercised
 
 
+@pytest.mark.parametrize("yaw_first", [True, False])
+def test_fused_rotor_step_is_the_reference_bit_for_bit(k, yaw_first):
+    """plant_numba.rotor_step (mixer and RK4 step in one call, constants as
+    arrays) against Mixer.thrusts, Mixer.speeds and rk4_step over
+    rotor_derivative, over random states, commands and forces."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from vehicle_sil.dynamics import Mixer, RotorPlant
+    veh = replace(load_config("hover", {"plant": "rotors"}).vehicle, yaw_first_desaturation=yaw_first)
+    mixer = Mixer(veh)
+    params = RotorPlant(veh, 9.81).params
+    mp, pa = np.array(mixer.flat()), np.array(params)
+    rng = random.Random(12)
+    seen_sat = 0
+    for _ in range(5000):
+        x = tuple(rng.uniform(-50, 50) for _ in range(6)) + _unit_q(rng) + \
+            tuple(rng.uniform(-30, 30) for _ in range(3)) + tuple(rng.uniform(0, 1500) for _ in range(4))
+        u = rng.choice([rng.uniform(-5, 60), 9.81 + rng.uniform(-1, 1)])
+        a = tuple(rng.choice([rng.uniform(-400, 400), rng.uniform(-5, 5), 0.0]) for _ in range(3))
+        fe = tuple(rng.uniform(-20, 20) for _ in range(3))
+        f, sat = mixer.thrusts(u, *a, x[10], x[11], x[12])
+        w_cmd = mixer.speeds(f)
+        im = params[1]
+        y = rk4_step(rotor_derivative, x, w_cmd + (fe[0] * im, fe[1] * im, fe[2] * im), params, 0.002)
+        got = k.rotor_step(x, u, *a, *fe, mp, pa, 0.002)
+        assert got == (y, f, w_cmd, sat, (f[0] + f[1] + f[2] + f[3]) * im)
+        seen_sat += sat
+    assert 200 < seen_sat < 4800
+
+
 def test_both_processes_kernels_load_without_importing_scipy_linalg_which_stays_importable():
     """configs/jit.py: numba's BLAS probe (an import of scipy.linalg, 0.1 s of a
     process's start) is skipped; the kernels of both processes still load, and

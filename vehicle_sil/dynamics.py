@@ -619,7 +619,8 @@ class RotorPlant(_RigidBody):
     """
 
     __slots__ = ("_params", "_mixer", "_k_f",
-                 "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_omega_mix", "_fparams", "_mix", "_mix_flat")
+                 "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_omega_mix", "_fparams", "_mix", "_mix_flat",
+                 "_step_k", "_step_consts")
     _KERNEL_NAME = "rotor_rk4"
 
     def __init__(self, vehicle, gravity: float,
@@ -649,6 +650,8 @@ class RotorPlant(_RigidBody):
         self._rk4 = _rotor_rk4_ref
         self._mix = None                # the compiled mixer, once use_kernels has swapped it in
         self._mix_flat = None
+        self._step_k = None             # the compiled mixer + step in one call (plant_numba.rotor_step)
+        self._step_consts = None
         self._sense_floor()
 
     @property
@@ -657,11 +660,17 @@ class RotorPlant(_RigidBody):
         return self._params
 
     def use_kernels(self, kernels) -> bool:
-        """The compiled RK4 step and the compiled mixer (:class:`_RigidBody`)."""
+        """The compiled RK4 step and the compiled mixer (:class:`_RigidBody`), and
+        both in one call away from the floor (``rotor_step``: one dispatch; its
+        constants as float arrays, which numba takes for a third of a 24-tuple's cost)."""
         if not super().use_kernels(kernels):
             return False
+        import numpy as np
+
         self._mix = kernels.mix
         self._mix_flat = self._mixer.flat()
+        self._step_k = kernels.rotor_step
+        self._step_consts = (np.array(self._mix_flat, dtype=np.float64), np.array(self._params, dtype=np.float64))
         return True
 
     @property
@@ -694,6 +703,21 @@ class RotorPlant(_RigidBody):
         if not dt > 0.0:
             raise ValueError(f"dt must be positive, got {dt!r}")
         x = self._x
+        fl = self._floor
+        step_k = self._step_k
+        if step_k is not None and (fl is None or not _near_floor(x, fl.top, dt)):
+            mp, params = self._step_consts
+            fx, fy, fz = float(f_ext_w[0]), float(f_ext_w[1]), float(f_ext_w[2])
+            self._x, f, w_cmd, sat, self._achieved_u = step_k(
+                x, float(u_cmd) * self._thrust_gain, float(alpha_b[0]), float(alpha_b[1]), float(alpha_b[2]),
+                fx, fy, fz, mp, params, dt)
+            self._a_contact = None
+            self._f_ext_w = (fx, fy, fz)
+            self._f_cmd = f
+            self._w_cmd = w_cmd
+            self._saturated = sat
+            self._omega_mix = x[10:13]
+            return
         if self._mix is not None:
             r = self._mix(float(u_cmd) * self._thrust_gain, float(alpha_b[0]), float(alpha_b[1]),
                           float(alpha_b[2]), x[10], x[11], x[12], self._mix_flat)
@@ -708,7 +732,6 @@ class RotorPlant(_RigidBody):
         fx, fy, fz = float(f_ext_w[0]), float(f_ext_w[1]), float(f_ext_w[2])
         im = self._inv_mass
         cmd = w_cmd + (fx * im, fy * im, fz * im)
-        fl = self._floor
         if fl is not None and _near_floor(x, fl.top, dt):
             self._x = rk4_step(rotor_derivative_floor, x, cmd, self._fparams, dt)
             self._a_contact = contact_accel(fl, self._x)

@@ -52,7 +52,7 @@ def disabled() -> bool:
 
 
 def load():
-    """The compiled kernels (a namespace with ``ideal_rk4``, ``rotor_rk4``, ``mix``),
+    """The compiled kernels (a namespace with ``ideal_rk4``, ``rotor_rk4``, ``mix``, ``rotor_step``),
     or ``None`` (numba missing, disabled, or failing: the reference runs)."""
     global _loaded, _kernels
     if _loaded:
@@ -73,6 +73,8 @@ def load():
 def _build():
     import types
 
+    import numpy as np
+
     from configs.jit import import_numba
     import_numba()                      # without its BLAS probe: 0.1 s of the start (configs/jit.py)
     from vehicle_sil import plant_numba as nb
@@ -82,7 +84,10 @@ def _build():
     nb.ideal_rk4(x + (9.81,), (9.81,) + (0.0,) * 6, (9.81, 0.0), 0.002)
     nb.rotor_rk4(x + (500.0,) * 4, (500.0,) * 4 + (0.0,) * 3, (9.81,) + (1.0,) * 11, 0.002)
     nb.mix(9.81, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, (1.0,) * 24)
-    return types.SimpleNamespace(ideal_rk4=nb.ideal_rk4, rotor_rk4=nb.rotor_rk4, mix=nb.mix)
+    # RotorPlant.use_kernels passes the constants as float arrays (dynamics.py)
+    nb.rotor_step(x + (500.0,) * 4, 9.81, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.ones(24), np.ones(12), 0.002)
+    return types.SimpleNamespace(ideal_rk4=nb.ideal_rk4, rotor_rk4=nb.rotor_rk4, mix=nb.mix,
+                                 rotor_step=nb.rotor_step)
 
 
 def main() -> int:

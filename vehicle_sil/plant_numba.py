@@ -209,3 +209,17 @@ def mix(u_cmd, ax, ay, az, wx, wy, wz, mp):
         sat = True
     return (f0, f1, f2, f3, min(math.sqrt(f0 * ik), wm), min(math.sqrt(f1 * ik), wm),
             min(math.sqrt(f2 * ik), wm), min(math.sqrt(f3 * ik), wm), sat)
+
+
+@njit(cache=True, nogil=True)
+def rotor_step(x, u_cmd, ax, ay, az, fx, fy, fz, mp, params, dt):
+    """RotorPlant.step away from the floor, in one call: :func:`mix` at the
+    state's ``omega_b``, then :func:`rotor_rk4` with the speed commands and
+    ``f_ext_w / mass`` (``params[1]`` is ``1 / mass``) held. Returns
+    ``(x', (f_0..f_3), (w_cmd_0..w_cmd_3), saturated, achieved_u)``, with
+    ``achieved_u = (f_0 + f_1 + f_2 + f_3) / mass``."""
+    f0, f1, f2, f3, c0, c1, c2, c3, sat = mix(u_cmd, ax, ay, az, x[10], x[11], x[12], mp)
+    im = params[1]
+    y = rotor_rk4(x, (c0, c1, c2, c3, fx * im, fy * im, fz * im), params, dt)
+    return y, (f0, f1, f2, f3), (c0, c1, c2, c3), sat, (f0 + f1 + f2 + f3) * im
+
