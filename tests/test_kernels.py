@@ -143,6 +143,75 @@ def test_fused_rotor_step_is_the_reference_bit_for_bit(k, yaw_first):
     assert 200 < seen_sat < 4800
 
 
+@pytest.mark.parametrize("tau_u", [None, 10.0])
+def test_compiled_law_is_the_reference_bit_for_bit(k, tau_u):
+    """law_numba.fl_step against law.fl_step over random attitudes (tilt guard
+    and a yaw near the singular attitude included), rates, thrust states (the
+    low-thrust guard), feed-forwards, yaw references and saturated thrusts."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from vehicle_sil.dynamics import rotation_from_quat
+    from vehicle_sil.law import fl_step, law_consts, law_params
+    c = replace(load_config("hover", {"plant": "rotors"}).control, tau_u=tau_u)
+    P = law_params(c, 0.002)
+    lp = np.array(law_consts(P))
+    rng = random.Random(14 if tau_u is None else 15)
+    tilted = low = sat = 0
+    for _ in range(20000):
+        q = _unit_q(rng) if rng.random() < 0.5 else (1.0, rng.gauss(0, 0.2), rng.gauss(0, 0.2), rng.gauss(0, 1.0))
+        n = math.sqrt(sum(a * a for a in q))
+        R = rotation_from_quat(*(a / n for a in q))
+        w = tuple(rng.choice([rng.uniform(-30, 30), rng.uniform(-0.5, 0.5)]) for _ in range(3))
+        u = rng.choice([rng.uniform(-1.0, 50.0), 9.81 + rng.uniform(-0.5, 0.5), 0.0])
+        state = (u, rng.uniform(-50, 50), u + rng.uniform(-2, 2))
+        s_ff = tuple(rng.uniform(-3000, 3000) for _ in range(3))
+        yaw = (rng.uniform(-4, 4), rng.uniform(-3, 3), rng.uniform(-10, 10))
+        u_sat = rng.choice([None, None, rng.uniform(0.0, 50.0)])
+        ref = fl_step(state, w, R, s_ff, yaw, P, u_sat)
+        got = k.fl_step(*state, w, R, s_ff, yaw, lp, 0.0 if u_sat is None else u_sat, u_sat is not None)
+        assert got == (ref[0], ref[1], tuple(ref[2])), (state, w, R, s_ff, yaw, u_sat)
+        tilted += R[8] < P.cos_tilt_max
+        low += u <= P.u_min
+        sat += u_sat is not None
+    assert tilted > 1000 and low > 1000 and sat > 1000
+
+
+def test_an_onboard_stack_with_the_compiled_law_flies_as_the_reference(k):
+    """Onboard.use_kernels: hold, fly (fresh snaps, saturated thrusts), the
+    failsafe once the commands stop: the same commands and thrust states."""
+    from types import SimpleNamespace
+
+    from vehicle_sil.attitude import ATTITUDE_LAWS
+    from vehicle_sil.dynamics import quat_from_yaw, rotation_from_quat
+    from vehicle_sil.law import law_params
+    from vehicle_sil.onboard import FailsafeGains, Onboard
+    cfg = load_config("hover", {"plant": "rotors"})
+    vp = cfg.vehicle_process
+    P = law_params(cfg.control, 0.002)
+    gains = FailsafeGains(vp.failsafe_speed_gain, vp.failsafe_accel_max, vp.failsafe_descent_rate)
+    ref, fast = (Onboard(P, 200_000, gains, 0.3, quat_from_yaw(0.3), ATTITUDE_LAWS.get("fl"), cfg.control.k_theta,
+                         cfg.control.k_omega) for _ in range(2))
+    assert fast.use_kernels(k) and not ref.use_kernels(None)
+    imu = SimpleNamespace(specific_force_b=(0.0, 0.0, 9.81))
+    rng = random.Random(16)
+    modes = set()
+    for i in range(3000):
+        t_us = i * 2000
+        if 0 < i < 2000 and i % 10 == 5:
+            snap = (tuple(rng.uniform(-500, 500) for _ in range(3)), (rng.uniform(-3, 3), rng.uniform(-1, 1), 0.0))
+            assert ref.offer_snap(t_us, t_us, *snap) == fast.offer_snap(t_us, t_us, *snap)
+        R = rotation_from_quat(*_unit_q(rng)) if rng.random() < 0.05 else \
+            rotation_from_quat(*quat_from_yaw(rng.uniform(-3, 3)))
+        w = tuple(rng.uniform(-2, 2) for _ in range(3))
+        u_sat = rng.choice([None, None, None, rng.uniform(5.0, 20.0)])
+        assert fast.control(t_us, R, w, None, imu, u_sat) == ref.control(t_us, R, w, None, imu, u_sat), i
+        assert fast.thrust == ref.thrust and type(fast.thrust) is type(ref.thrust) and fast.mode == ref.mode
+        modes.add(ref.mode)
+    assert len(modes) >= 3 and fast.counters() == ref.counters()
+
+
 def test_both_processes_kernels_load_without_importing_scipy_linalg_which_stays_importable():
     """configs/jit.py: numba's BLAS probe (an import of scipy.linalg, 0.1 s of a
     process's start) is skipped; the kernels of both processes still load, and

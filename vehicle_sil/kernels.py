@@ -52,7 +52,8 @@ def disabled() -> bool:
 
 
 def load():
-    """The compiled kernels (a namespace with ``ideal_rk4``, ``rotor_rk4``, ``mix``, ``rotor_step``),
+    """The compiled kernels (a namespace with ``ideal_rk4``, ``rotor_rk4``, ``mix``, ``rotor_step``,
+    ``fl_step``),
     or ``None`` (numba missing, disabled, or failing: the reference runs)."""
     global _loaded, _kernels
     if _loaded:
@@ -77,6 +78,7 @@ def _build():
 
     from configs.jit import import_numba
     import_numba()                      # without its BLAS probe: 0.1 s of the start (configs/jit.py)
+    from vehicle_sil import law_numba as nl
     from vehicle_sil import plant_numba as nb
     # one call of each, with the argument types the plants pass (tuples of floats), so
     # that the compile, or the load from the cache, happens here and not in a flight's tick
@@ -86,8 +88,11 @@ def _build():
     nb.mix(9.81, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, (1.0,) * 24)
     # RotorPlant.use_kernels passes the constants as float arrays (dynamics.py)
     nb.rotor_step(x + (500.0,) * 4, 9.81, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.ones(24), np.ones(12), 0.002)
+    # Onboard.use_kernels: the thrust state as floats, the constants as an array (law.law_consts)
+    nl.fl_step(9.81, 0.0, 9.81, (0.0,) * 3, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0.0,) * 3, (0.0,) * 3,
+               np.ones(13), 0.0, False)
     return types.SimpleNamespace(ideal_rk4=nb.ideal_rk4, rotor_rk4=nb.rotor_rk4, mix=nb.mix,
-                                 rotor_step=nb.rotor_step)
+                                 rotor_step=nb.rotor_step, fl_step=nl.fl_step)
 
 
 def main() -> int:

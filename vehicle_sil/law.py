@@ -51,6 +51,17 @@ def law_params(control, dt: float) -> LawParams:
         dt=dt, decay=math.exp(-tau * dt) if tau is not None else 0.0)
 
 
+def law_consts(P: LawParams) -> tuple:
+    """:class:`LawParams` as the flat floats the compiled law takes
+    (vehicle_sil/law_numba.py ``fl_step``): ``k3, k4, k_yaw, k_yaw_rate,
+    tau_u (0 without a delay model), 1.0 with a delay model else 0.0, u_min,
+    u_max, alpha_max, cos_tilt_max, gravity, dt, decay``."""
+    tau = P.tau_u
+    return tuple(float(c) for c in (P.k3, P.k4, P.k_yaw, P.k_yaw_rate, 0.0 if tau is None else tau,
+                                    0.0 if tau is None else 1.0, P.u_min, P.u_max, P.alpha_max,
+                                    P.cos_tilt_max, P.gravity, P.dt, P.decay))
+
+
 class ThrustState(NamedTuple):
     """The law's memory: the dynamic-extension thrust state.
 

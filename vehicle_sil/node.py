@@ -732,6 +732,7 @@ class VehicleNode:
             # the flight's start (vehicle_sil/kernels.py)
             k0 = time.perf_counter()
             self.plant_kernel = "numba" if self.plant.use_kernels(kernels.load()) else "python"
+            self.onboard.use_kernels(kernels.load())     # the law, compiled alike (vehicle_sil/law_numba.py)
             self.kernel_load_s = time.perf_counter() - k0
             if self.interrupted is not None and self.interrupted():
                 # an interrupt inside a C extension's init comes out as ImportError, which the

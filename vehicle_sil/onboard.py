@@ -68,7 +68,7 @@ import math
 from dataclasses import dataclass
 
 from vehicle_sil.land_detector import GROUND_CONTACT, LANDED, LandDetector, LandParams, land_params
-from vehicle_sil.law import LawParams, ThrustState, failsafe_s_ff, fl_step, hover_state
+from vehicle_sil.law import LawParams, ThrustState, failsafe_s_ff, fl_step, hover_state, law_consts
 
 Vec3 = tuple[float, float, float]
 
@@ -266,7 +266,7 @@ class Onboard:
             self.why = "landed start"
             self.thrust = _NO_THRUST
         self.s_ff_w: Vec3 = (0.0, 0.0, 0.0)
-        self.yaw_ref: Vec3 = (yaw0, 0.0, 0.0)
+        self.yaw_ref: Vec3 = (float(yaw0), 0.0, 0.0)   # floats: the compiled law's argument types
         self.cascaded = att_law is not None
         self.att_law = att_law
         self.k_theta = k_theta
@@ -283,6 +283,21 @@ class Onboard:
         self.failsafe_ticks = 0
         self._tilt_on = False        # the tilt guard acted last FL period
         self._low_on = False         # the low-thrust guard acted last FL period
+        self._fl_k = None            # the compiled law (use_kernels), None: law.fl_step
+        self._fl_consts = None
+
+    def use_kernels(self, kernels) -> bool:
+        """Run the law compiled (vehicle_sil/law_numba.py ``fl_step``, bit for bit
+        :func:`vehicle_sil.law.fl_step`), from the namespace
+        :func:`vehicle_sil.kernels.load` returns; ``None`` keeps the reference.
+        Whether the compiled one is in use."""
+        if kernels is None:
+            return False
+        import numpy as np
+
+        self._fl_k = kernels.fl_step
+        self._fl_consts = np.array(law_consts(self.P), dtype=np.float64)
+        return True
 
     def counters(self) -> dict:
         """The guard and failsafe counters (class docstring), as a plain dict;
@@ -533,7 +548,14 @@ class Onboard:
             if not self._low_on:
                 self._low_on = True
                 self.low_thrust_entries += 1
-        u_cmd, alpha_b, self.thrust = fl_step(self.thrust, omega_b, R_est, s_ff, yaw_ref, P, u_sat)
+        fl_k = self._fl_k
+        if fl_k is None:
+            u_cmd, alpha_b, self.thrust = fl_step(self.thrust, omega_b, R_est, s_ff, yaw_ref, P, u_sat)
+            return u_cmd, alpha_b
+        th = self.thrust
+        u_cmd, alpha_b, th = fl_k(th[0], th[1], th[2], omega_b, R_est, s_ff, yaw_ref, self._fl_consts,
+                                  0.0 if u_sat is None else u_sat, u_sat is not None)
+        self.thrust = ThrustState._make(th)
         return u_cmd, alpha_b
 
     def _life(self, t_us: int, omega_b: Vec3, imu) -> tuple[float, Vec3] | None:
