@@ -577,3 +577,25 @@ def test_delay_line_unchanged():
     assert dl.next_time() == 10 and len(dl) == 3
     assert dl.pop_due(10) == ["a", "b"] and dl.pop_due(29) == [] and dl.pop_due(30) == ["c"]
     assert dl.next_time() is None
+
+
+@pytest.mark.parametrize("in_order", [True, False])
+@pytest.mark.parametrize("latency_us", [0, 1000, 12_345])
+def test_a_plain_link_transmits_as_the_general_model(in_order, latency_us):
+    """transmit_packet's shortcut for a fixed-delay link (LinkDirection._plain)
+    gives deliver()'s arrivals, bytes and counters, also for back-dated and
+    out-of-order send times; a link with anything more takes the general path."""
+    fast = LinkDirection(latency_us, in_order=in_order)
+    slow = LinkDirection(latency_us, in_order=in_order)
+    assert fast._plain
+    slow._plain = False
+    r = np.random.default_rng(5)
+    for i in range(3000):
+        t = int(i * 2000 + r.integers(-30_000, 30_000))
+        pkt = bytes(r.integers(0, 256, int(r.integers(1, 80))).tolist())
+        assert fast.transmit_packet(t, pkt) == slow.transmit_packet(t, pkt)
+    assert fast.stats() == slow.stats() and fast._last_arrival == slow._last_arrival
+    for kw in (dict(jitter_us=100.0, jitter_dist="uniform"), dict(loss=0.1), dict(duplicate=0.1),
+               dict(corrupt=0.1), dict(rate_bytes_s=1e4), dict(blackouts_us=[(1000, 2000)]),
+               dict(trace_delays_us=[5, None, 7])):
+        assert not LinkDirection(latency_us, in_order=in_order, **kw)._plain, kw

@@ -382,6 +382,11 @@ class LinkDirection:
         jitter = self.jitter_dist != "none" and self.jitter_us != 0.0 and self._trace is None
         lossy = self._trace is None and (self.loss > 0.0 or self.ge_r is not None)
         self._draws = jitter or lossy or self.duplicate > 0.0 or self.corrupt > 0.0
+        # a fixed delay and nothing else (no draw, no rate, no trace, no blackout): every packet
+        # arrives once, intact, at t + latency (in order: not before the one before), which
+        # transmit_packet computes without the general model's steps (a pose's two packets
+        # cost 6 us through them on the 500 Hz loop)
+        self._plain = not self._draws and self.rate_bytes_s is None and self._trace is None and not self._bo_start
         for name in _COUNTERS:
             setattr(self, name, 0)
 
@@ -530,6 +535,17 @@ class LinkDirection:
 
     def transmit_packet(self, t_send_us: int, packet: bytes) -> list[tuple[int, bytes]]:
         """``(arrival time, bytes as received)`` of each copy of ``packet``."""
+        if self._plain:             # what deliver() gives such a link, its counters included
+            t_arr = int(t_send_us) + self.fixed_latency_us
+            self.sent += 1
+            self.bytes_sent += len(packet)
+            if self.in_order:
+                last = self._last_arrival
+                if last is not None and t_arr < last:
+                    t_arr = last
+                self._last_arrival = t_arr
+            self.delivered += 1
+            return [(t_arr, packet)]
         return [(d.t_arrive_us, apply_corruption(packet, d))
                 for d in self.deliver(t_send_us, len(packet))]
 
