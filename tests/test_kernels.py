@@ -65,6 +65,8 @@ def test_a_plant_with_the_kernel_flies_as_the_reference(k, plant):
         ref.step(0.002, u, a, f)
         fast.step(0.002, u, a, f)
         assert fast.state_tuple() == ref.state_tuple(), i
+        assert (fast.R_wb, fast.u, fast.achieved_u, fast.saturated) == (ref.R_wb, ref.u, ref.achieved_u,
+                                                                         ref.saturated), i
 
 
 def test_disabled_by_the_environment():
@@ -120,7 +122,7 @@ def test_fused_rotor_step_is_the_reference_bit_for_bit(k, yaw_first):
 
     import numpy as np
 
-    from vehicle_sil.dynamics import Mixer, RotorPlant
+    from vehicle_sil.dynamics import Mixer, RotorPlant, rotation_from_quat
     veh = replace(load_config("hover", {"plant": "rotors"}).vehicle, yaw_first_desaturation=yaw_first)
     mixer = Mixer(veh)
     params = RotorPlant(veh, 9.81).params
@@ -138,7 +140,9 @@ def test_fused_rotor_step_is_the_reference_bit_for_bit(k, yaw_first):
         im = params[1]
         y = rk4_step(rotor_derivative, x, w_cmd + (fe[0] * im, fe[1] * im, fe[2] * im), params, 0.002)
         got = k.rotor_step(x, u, *a, *fe, mp, pa, 0.002)
-        assert got == (y, f, w_cmd, sat, (f[0] + f[1] + f[2] + f[3]) * im)
+        w = y[13:17]
+        assert got == (y, f, w_cmd, sat, (f[0] + f[1] + f[2] + f[3]) * im, rotation_from_quat(*y[6:10]),
+                       params[2] * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] + w[3] * w[3]) * im)
         seen_sat += sat
     assert 200 < seen_sat < 4800
 

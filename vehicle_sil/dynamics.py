@@ -620,7 +620,7 @@ class RotorPlant(_RigidBody):
 
     __slots__ = ("_params", "_mixer", "_k_f",
                  "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_omega_mix", "_fparams", "_mix", "_mix_flat",
-                 "_step_k", "_step_consts")
+                 "_step_k", "_step_consts", "_derived_of", "_R", "_u")
     _KERNEL_NAME = "rotor_rk4"
 
     def __init__(self, vehicle, gravity: float,
@@ -652,6 +652,8 @@ class RotorPlant(_RigidBody):
         self._mix_flat = None
         self._step_k = None             # the compiled mixer + step in one call (plant_numba.rotor_step)
         self._step_consts = None
+        self._derived_of = None         # the state whose R_wb and u rotor_step gave (_R, _u)
+        self._R = self._u = None
         self._sense_floor()
 
     @property
@@ -708,9 +710,10 @@ class RotorPlant(_RigidBody):
         if step_k is not None and (fl is None or not _near_floor(x, fl.top, dt)):
             mp, params = self._step_consts
             fx, fy, fz = float(f_ext_w[0]), float(f_ext_w[1]), float(f_ext_w[2])
-            self._x, f, w_cmd, sat, self._achieved_u = step_k(
+            self._x, f, w_cmd, sat, self._achieved_u, self._R, self._u = step_k(
                 x, float(u_cmd) * self._thrust_gain, float(alpha_b[0]), float(alpha_b[1]), float(alpha_b[2]),
                 fx, fy, fz, mp, params, dt)
+            self._derived_of = self._x
             self._a_contact = None
             self._f_ext_w = (fx, fy, fz)
             self._f_cmd = f
@@ -763,9 +766,20 @@ class RotorPlant(_RigidBody):
         return self._f_cmd
 
     @property
+    def R_wb(self) -> tuple:
+        """Rotation body -> world, row-major 9-tuple (the compiled step's, for
+        the state it made)."""
+        x = self._x
+        if self._derived_of is x:
+            return self._R
+        return rotation_from_quat(*x[6:10])
+
+    @property
     def u(self) -> float:
         """Thrust acceleration along body z the rotors produce now:
         total rotor thrust / mass, m/s^2."""
+        if self._derived_of is self._x:
+            return self._u
         w0, w1, w2, w3 = self._x[13:17]
         return self._k_f * (w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3) * self._inv_mass
 
