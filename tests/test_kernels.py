@@ -216,6 +216,44 @@ def test_an_onboard_stack_with_the_compiled_law_flies_as_the_reference(k):
     assert len(modes) >= 3 and fast.counters() == ref.counters()
 
 
+@pytest.mark.parametrize("fans", ["scenario", "mixed"])
+def test_compiled_dryden_wind_is_the_reference_bit_for_bit(k, fans):
+    """WindDisturbance.use_kernels (wind_numba.dryden_wind_force): forces,
+    turbulence and air velocities of 2500 periods (over two white-noise
+    blocks) at random points, velocities and attitudes, as the reference's;
+    the r3_weave wind, and a gaussian fan with a cone one and a turbulence floor."""
+    from dataclasses import replace
+
+    from vehicle_sil.dynamics import rotation_from_quat
+    from vehicle_sil.wind import FanJet, make_disturbance, wind_params_from_config
+    cfg = load_config("r3_weave", {"strategy": "fl+issgpr"})
+    prm = wind_params_from_config(cfg)
+    if fans == "mixed":
+        prm = replace(prm, fans=(FanJet((-2.0, 0.0, 1.5), (1.0, 0.2, 0.0), 9.0, 0.3, 10.0, 4.0),
+                                 FanJet((2.0, 1.0, 1.0), (-1.0, 0.0, 0.1), 7.0, 0.25, 15.0, 3.0, 0.5, "cone")),
+                      turb_floor=0.3, turb_block=1000)
+    ref, fast = make_disturbance(cfg, prm), make_disturbance(cfg, prm)
+    assert fast.use_kernels(k) and not ref.use_kernels(None)
+    rng = random.Random(17)
+    for i in range(2500):
+        p = (rng.uniform(-4, 4), rng.uniform(-2, 2), rng.uniform(0, 3))
+        v = tuple(rng.uniform(-3, 3) for _ in range(3))
+        R = rotation_from_quat(*_unit_q(rng))
+        assert fast.force_w(i * 0.002, p, v, R) == ref.force_w(i * 0.002, p, v, R), i
+        assert (fast.last_turbulence_w, fast.last_air_w) == (ref.last_turbulence_w, ref.last_air_w), i
+    assert fast.wind_w(0.0, p) == ref.wind_w(0.0, p)
+
+
+def test_the_compiled_wind_is_only_for_dryden_turbulence(k):
+    from dataclasses import replace
+
+    from vehicle_sil.wind import make_disturbance, wind_params_from_config
+    cfg = load_config("r3_weave", {"strategy": "fl+issgpr"})
+    prm = wind_params_from_config(cfg)
+    assert not make_disturbance(cfg, replace(prm, turb_form="first_order")).use_kernels(k)
+    assert not make_disturbance(cfg, replace(prm, turb_fraction=0.0, turb_floor=0.0)).use_kernels(k)
+
+
 def test_both_processes_kernels_load_without_importing_scipy_linalg_which_stays_importable():
     """configs/jit.py: numba's BLAS probe (an import of scipy.linalg, 0.1 s of a
     process's start) is skipped; the kernels of both processes still load, and

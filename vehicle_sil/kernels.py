@@ -53,7 +53,7 @@ def disabled() -> bool:
 
 def load():
     """The compiled kernels (a namespace with ``ideal_rk4``, ``rotor_rk4``, ``mix``, ``rotor_step``,
-    ``fl_step``),
+    ``fl_step``, ``dryden_wind_force``),
     or ``None`` (numba missing, disabled, or failing: the reference runs)."""
     global _loaded, _kernels
     if _loaded:
@@ -80,6 +80,7 @@ def _build():
     import_numba()                      # without its BLAS probe: 0.1 s of the start (configs/jit.py)
     from vehicle_sil import law_numba as nl
     from vehicle_sil import plant_numba as nb
+    from vehicle_sil import wind_numba as nw
     # one call of each, with the argument types the plants pass (tuples of floats), so
     # that the compile, or the load from the cache, happens here and not in a flight's tick
     x = (0.0,) * 6 + (1.0, 0.0, 0.0, 0.0) + (0.0,) * 3
@@ -91,8 +92,12 @@ def _build():
     # Onboard.use_kernels: the thrust state as floats, the constants as an array (law.law_consts)
     nl.fl_step(9.81, 0.0, 9.81, (0.0,) * 3, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0.0,) * 3, (0.0,) * 3,
                np.ones(13), 0.0, False)
+    # WindDisturbance.use_kernels: the fans as rows of an array, the white noise its block and row
+    nw.dryden_wind_force(np.ones((1, 12)), (0.0,) * 3, (0.0,) * 3, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+                         np.ones((2, 5)), 1, np.zeros(11), np.ones(28))
     return types.SimpleNamespace(ideal_rk4=nb.ideal_rk4, rotor_rk4=nb.rotor_rk4, mix=nb.mix,
-                                 rotor_step=nb.rotor_step, fl_step=nl.fl_step)
+                                 rotor_step=nb.rotor_step, fl_step=nl.fl_step,
+                                 dryden_wind_force=nw.dryden_wind_force)
 
 
 def main() -> int:

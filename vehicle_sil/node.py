@@ -733,6 +733,8 @@ class VehicleNode:
             k0 = time.perf_counter()
             self.plant_kernel = "numba" if self.plant.use_kernels(kernels.load()) else "python"
             self.onboard.use_kernels(kernels.load())     # the law, compiled alike (vehicle_sil/law_numba.py)
+            if hasattr(self.disturbance, "use_kernels"):   # the wind's force (vehicle_sil/wind_numba.py)
+                self.disturbance.use_kernels(kernels.load())
             self.kernel_load_s = time.perf_counter() - k0
             if self.interrupted is not None and self.interrupted():
                 # an interrupt inside a C extension's init comes out as ImportError, which the

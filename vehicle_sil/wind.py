@@ -268,22 +268,37 @@ class _WhiteRows:
     """Rows of ``width`` N(0, 1) draws from ``rng``, fetched ``block`` rows at a
     time (C order: the stream does not depend on ``block``)."""
 
-    __slots__ = ("_rng", "_block", "_width", "_rows", "_i")
+    __slots__ = ("_rng", "_block", "_width", "_rows", "_arr", "_i")
 
     def __init__(self, rng: np.random.Generator, width: int, block: int):
         self._rng = rng
         self._width = int(width)
         self._block = int(block)
         self._rows: list = []
+        self._arr = None
         self._i = 0
+
+    def _draw(self) -> None:
+        self._arr = self._rng.standard_normal((self._block, self._width))
+        self._rows = self._arr.tolist()
 
     def next(self) -> list:
         i = self._i
         if i >= len(self._rows):
-            self._rows = self._rng.standard_normal((self._block, self._width)).tolist()
+            self._draw()
             i = 0
         self._i = i + 1
         return self._rows[i]
+
+    def next_index(self) -> tuple[np.ndarray, int]:
+        """The next row as ``(block, index)``, unconverted (the compiled wind
+        reads it there): the same stream, and the same count, as :meth:`next`."""
+        i = self._i
+        if i >= len(self._rows):
+            self._draw()
+            i = 0
+        self._i = i + 1
+        return self._arr, i
 
 
 class GaussMarkov3:
@@ -473,7 +488,7 @@ class WindDisturbance:
     """
 
     __slots__ = ("params", "dt", "field", "_consts", "_turb", "_frac", "_floor", "_kh", "_kdiff",
-                 "_nb", "_cplate", "_last_turb", "_last_air")
+                 "_nb", "_cplate", "_last_turb", "_last_air", "_k", "_k_fans", "_k_consts", "_k_state")
 
     def __init__(self, params: WindParams, rng: np.random.Generator, dt: float | None = None):
         dt = params.dt if params.dt is not None else dt
@@ -498,6 +513,30 @@ class WindDisturbance:
         self._cplate = 0.5 * params.rho * params.plate_cd * params.plate_area
         self._last_turb = _Z3
         self._last_air = _Z3
+        self._k = None              # the compiled force (use_kernels); None: the reference below
+        self._k_fans = self._k_consts = self._k_state = None
+
+    def use_kernels(self, kernels) -> bool:
+        """With Dryden turbulence, compute :meth:`force_w` with the compiled
+        ``dryden_wind_force`` (vehicle_sil/wind_numba.py: the same field,
+        turbulence step, drag and plate, bit for bit), from the namespace
+        :func:`vehicle_sil.kernels.load` returns; ``None``, or another
+        turbulence, keeps the reference. From then on the turbulence's state
+        (and the last turbulence and air velocities) lives in ``_k_state``,
+        stepped by the kernel from the :class:`Dryden3`'s state now, on its
+        white-noise stream; the :class:`Dryden3` object itself is not stepped
+        again. Whether the compiled one is in use."""
+        turb = self._turb
+        if kernels is None or not isinstance(turb, Dryden3):
+            return False
+        l00, _, l10, l11 = turb.lq
+        bx, by, bz = self._nb
+        self._k_fans = np.array([[float(c) for c in f] for f in self._consts], dtype=np.float64).reshape(-1, 12)
+        self._k_consts = np.array((turb.a, turb.b, *turb.phi, l00, l10, l11, *turb.c, *turb.axes, self._frac,
+                                   self._floor, self._kh, self._kdiff, bx, by, bz, self._cplate), dtype=np.float64)
+        self._k_state = np.array((turb.eu, *turb.xv, *turb.xw, *self._last_turb, *self._last_air), dtype=np.float64)
+        self._k = kernels.dryden_wind_force
+        return True
 
     def wind_w(self, t: float, p_w) -> tuple[float, float, float]:
         """Mean wind (fans, no turbulence) at ``p_w``, m/s, world. Does not advance anything."""
@@ -506,14 +545,22 @@ class WindDisturbance:
     @property
     def last_turbulence_w(self) -> tuple[float, float, float]:
         """Turbulence velocity (m/s, world) used by the last ``force_w`` call."""
+        if self._k is not None:
+            return tuple(self._k_state[5:8].tolist())
         return self._last_turb
 
     @property
     def last_air_w(self) -> tuple[float, float, float]:
         """Air velocity (mean + turbulence, m/s, world) at the vehicle in the last call."""
+        if self._k is not None:
+            return tuple(self._k_state[8:11].tolist())
         return self._last_air
 
     def force_w(self, t: float, p_w, v_w, R_wb) -> tuple[float, float, float]:
+        k = self._k
+        if k is not None:
+            white, i = self._turb._white.next_index()
+            return k(self._k_fans, p_w, v_w, R_wb, white, i, self._k_state, self._k_consts)
         px, py, pz = p_w
         ux, uy, uz = _field_at(self._consts, px, py, pz)
         turb = self._turb
