@@ -164,7 +164,8 @@ def test_compiled_law_is_the_reference_bit_for_bit(k, tau_u):
     rng = random.Random(14 if tau_u is None else 15)
     tilted = low = sat = 0
     for _ in range(20000):
-        q = _unit_q(rng) if rng.random() < 0.5 else (1.0, rng.gauss(0, 0.2), rng.gauss(0, 0.2), rng.gauss(0, 1.0))
+        q = _unit_q(rng) if rng.random() < 0.5 else \
+            (1.0, rng.gauss(0, 0.2), rng.gauss(0, 0.2), rng.gauss(0, 1.0))
         n = math.sqrt(sum(a * a for a in q))
         R = rotation_from_quat(*(a / n for a in q))
         w = tuple(rng.choice([rng.uniform(-30, 30), rng.uniform(-0.5, 0.5)]) for _ in range(3))
@@ -195,8 +196,8 @@ def test_an_onboard_stack_with_the_compiled_law_flies_as_the_reference(k):
     vp = cfg.vehicle_process
     P = law_params(cfg.control, 0.002)
     gains = FailsafeGains(vp.failsafe_speed_gain, vp.failsafe_accel_max, vp.failsafe_descent_rate)
-    ref, fast = (Onboard(P, 200_000, gains, 0.3, quat_from_yaw(0.3), ATTITUDE_LAWS.get("fl"), cfg.control.k_theta,
-                         cfg.control.k_omega) for _ in range(2))
+    ref, fast = (Onboard(P, 200_000, gains, 0.3, quat_from_yaw(0.3), ATTITUDE_LAWS.get("fl"),
+                         cfg.control.k_theta, cfg.control.k_omega) for _ in range(2))
     assert fast.use_kernels(k) and not ref.use_kernels(None)
     imu = SimpleNamespace(specific_force_b=(0.0, 0.0, 9.81))
     rng = random.Random(16)
@@ -204,7 +205,8 @@ def test_an_onboard_stack_with_the_compiled_law_flies_as_the_reference(k):
     for i in range(3000):
         t_us = i * 2000
         if 0 < i < 2000 and i % 10 == 5:
-            snap = (tuple(rng.uniform(-500, 500) for _ in range(3)), (rng.uniform(-3, 3), rng.uniform(-1, 1), 0.0))
+            snap = (tuple(rng.uniform(-500, 500) for _ in range(3)),
+                    (rng.uniform(-3, 3), rng.uniform(-1, 1), 0.0))
             assert ref.offer_snap(t_us, t_us, *snap) == fast.offer_snap(t_us, t_us, *snap)
         R = rotation_from_quat(*_unit_q(rng)) if rng.random() < 0.05 else \
             rotation_from_quat(*quat_from_yaw(rng.uniform(-3, 3)))
@@ -229,9 +231,9 @@ def test_compiled_dryden_wind_is_the_reference_bit_for_bit(k, fans):
     cfg = load_config("r3_weave", {"strategy": "fl+issgpr"})
     prm = wind_params_from_config(cfg)
     if fans == "mixed":
-        prm = replace(prm, fans=(FanJet((-2.0, 0.0, 1.5), (1.0, 0.2, 0.0), 9.0, 0.3, 10.0, 4.0),
-                                 FanJet((2.0, 1.0, 1.0), (-1.0, 0.0, 0.1), 7.0, 0.25, 15.0, 3.0, 0.5, "cone")),
-                      turb_floor=0.3, turb_block=1000)
+        prm = replace(prm, turb_floor=0.3, turb_block=1000, fans=(
+            FanJet((-2.0, 0.0, 1.5), (1.0, 0.2, 0.0), 9.0, 0.3, 10.0, 4.0),
+            FanJet((2.0, 1.0, 1.0), (-1.0, 0.0, 0.1), 7.0, 0.25, 15.0, 3.0, 0.5, "cone")))
     ref, fast = make_disturbance(cfg, prm), make_disturbance(cfg, prm)
     assert fast.use_kernels(k) and not ref.use_kernels(None)
     rng = random.Random(17)

@@ -619,8 +619,8 @@ class RotorPlant(_RigidBody):
     """
 
     __slots__ = ("_params", "_mixer", "_k_f",
-                 "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_omega_mix", "_fparams", "_mix", "_mix_flat",
-                 "_step_k", "_step_consts", "_derived_of", "_R", "_u")
+                 "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_omega_mix", "_fparams", "_mix",
+                 "_mix_flat", "_step_k", "_step_consts", "_derived_of", "_R", "_u")
     _KERNEL_NAME = "rotor_rk4"
 
     def __init__(self, vehicle, gravity: float,
@@ -672,7 +672,8 @@ class RotorPlant(_RigidBody):
         self._mix = kernels.mix
         self._mix_flat = self._mixer.flat()
         self._step_k = kernels.rotor_step
-        self._step_consts = (np.array(self._mix_flat, dtype=np.float64), np.array(self._params, dtype=np.float64))
+        self._step_consts = (np.array(self._mix_flat, dtype=np.float64),
+                             np.array(self._params, dtype=np.float64))
         return True
 
     @property

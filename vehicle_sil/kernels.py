@@ -90,11 +90,11 @@ def _build():
     # RotorPlant.use_kernels passes the constants as float arrays (dynamics.py)
     nb.rotor_step(x + (500.0,) * 4, 9.81, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, np.ones(24), np.ones(12), 0.002)
     # Onboard.use_kernels: the thrust state as floats, the constants as an array (law.law_consts)
-    nl.fl_step(9.81, 0.0, 9.81, (0.0,) * 3, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), (0.0,) * 3, (0.0,) * 3,
-               np.ones(13), 0.0, False)
+    eye = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    nl.fl_step(9.81, 0.0, 9.81, (0.0,) * 3, eye, (0.0,) * 3, (0.0,) * 3, np.ones(13), 0.0, False)
     # WindDisturbance.use_kernels: the fans as rows of an array, the white noise its block and row
-    nw.dryden_wind_force(np.ones((1, 12)), (0.0,) * 3, (0.0,) * 3, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
-                         np.ones((2, 5)), 1, np.zeros(11), np.ones(28))
+    nw.dryden_wind_force(np.ones((1, 12)), (0.0,) * 3, (0.0,) * 3, eye, np.ones((2, 5)), 1, np.zeros(11),
+                         np.ones(28))
     return types.SimpleNamespace(ideal_rk4=nb.ideal_rk4, rotor_rk4=nb.rotor_rk4, mix=nb.mix,
                                  rotor_step=nb.rotor_step, fl_step=nl.fl_step,
                                  dryden_wind_force=nw.dryden_wind_force)

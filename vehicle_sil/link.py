@@ -386,7 +386,8 @@ class LinkDirection:
         # arrives once, intact, at t + latency (in order: not before the one before), which
         # transmit_packet computes without the general model's steps (a pose's two packets
         # cost 6 us through them on the 500 Hz loop)
-        self._plain = not self._draws and self.rate_bytes_s is None and self._trace is None and not self._bo_start
+        self._plain = (not self._draws and self.rate_bytes_s is None and self._trace is None
+                       and not self._bo_start)
         for name in _COUNTERS:
             setattr(self, name, 0)
 

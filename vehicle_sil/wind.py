@@ -531,10 +531,13 @@ class WindDisturbance:
             return False
         l00, _, l10, l11 = turb.lq
         bx, by, bz = self._nb
-        self._k_fans = np.array([[float(c) for c in f] for f in self._consts], dtype=np.float64).reshape(-1, 12)
+        self._k_fans = np.array([[float(c) for c in f] for f in self._consts],
+                                dtype=np.float64).reshape(-1, 12)
         self._k_consts = np.array((turb.a, turb.b, *turb.phi, l00, l10, l11, *turb.c, *turb.axes, self._frac,
-                                   self._floor, self._kh, self._kdiff, bx, by, bz, self._cplate), dtype=np.float64)
-        self._k_state = np.array((turb.eu, *turb.xv, *turb.xw, *self._last_turb, *self._last_air), dtype=np.float64)
+                                   self._floor, self._kh, self._kdiff, bx, by, bz, self._cplate),
+                                  dtype=np.float64)
+        self._k_state = np.array((turb.eu, *turb.xv, *turb.xw, *self._last_turb, *self._last_air),
+                                 dtype=np.float64)
         self._k = kernels.dryden_wind_force
         return True
 

@@ -74,7 +74,8 @@ def dryden_wind_force(fans, p_w, v_w, R_wb, white, i, st, kc):
     e1 = a10 * eu + a11 * ev + a12 * ew
     e2 = a20 * eu + a21 * ev + a22 * ew
     # WindDisturbance.force_w
-    frac, floor, kh, kdiff, bx, by, bz, cplate = kc[20], kc[21], kc[22], kc[23], kc[24], kc[25], kc[26], kc[27]
+    frac, floor, kh, kdiff = kc[20], kc[21], kc[22], kc[23]
+    bx, by, bz, cplate = kc[24], kc[25], kc[26], kc[27]
     sig = frac * math.sqrt(ux * ux + uy * uy + uz * uz)
     if sig < floor:
         sig = floor
