@@ -65,6 +65,8 @@ def test_a_plant_with_the_kernel_flies_as_the_reference(k, plant):
         ref.step(0.002, u, a, f)
         fast.step(0.002, u, a, f)
         assert fast.state_tuple() == ref.state_tuple(), i
+        assert (fast.R_wb, fast.u, fast.achieved_u, fast.saturated) == (ref.R_wb, ref.u, ref.achieved_u,
+                                                                         ref.saturated), i
 
 
 def test_disabled_by_the_environment():
@@ -109,6 +111,149 @@ def test_compiled_mixer_is_the_reference_bit_for_bit(k, yaw_first):
         assert got == (*f, *mixer.speeds(f), sat)
         seen_sat += sat
     assert 1000 < seen_sat < 19000          # both branches were exercised
+
+
+@pytest.mark.parametrize("yaw_first", [True, False])
+def test_fused_rotor_step_is_the_reference_bit_for_bit(k, yaw_first):
+    """plant_numba.rotor_step (mixer and RK4 step in one call, constants as
+    arrays) against Mixer.thrusts, Mixer.speeds and rk4_step over
+    rotor_derivative, over random states, commands and forces."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from vehicle_sil.dynamics import Mixer, RotorPlant, rotation_from_quat
+    veh = replace(load_config("hover", {"plant": "rotors"}).vehicle, yaw_first_desaturation=yaw_first)
+    mixer = Mixer(veh)
+    params = RotorPlant(veh, 9.81).params
+    mp, pa = np.array(mixer.flat()), np.array(params)
+    rng = random.Random(12)
+    seen_sat = 0
+    for _ in range(5000):
+        x = tuple(rng.uniform(-50, 50) for _ in range(6)) + _unit_q(rng) + \
+            tuple(rng.uniform(-30, 30) for _ in range(3)) + tuple(rng.uniform(0, 1500) for _ in range(4))
+        u = rng.choice([rng.uniform(-5, 60), 9.81 + rng.uniform(-1, 1)])
+        a = tuple(rng.choice([rng.uniform(-400, 400), rng.uniform(-5, 5), 0.0]) for _ in range(3))
+        fe = tuple(rng.uniform(-20, 20) for _ in range(3))
+        f, sat = mixer.thrusts(u, *a, x[10], x[11], x[12])
+        w_cmd = mixer.speeds(f)
+        im = params[1]
+        y = rk4_step(rotor_derivative, x, w_cmd + (fe[0] * im, fe[1] * im, fe[2] * im), params, 0.002)
+        got = k.rotor_step(x, u, *a, *fe, mp, pa, 0.002)
+        w = y[13:17]
+        assert got == (y, f, w_cmd, sat, (f[0] + f[1] + f[2] + f[3]) * im, rotation_from_quat(*y[6:10]),
+                       params[2] * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] + w[3] * w[3]) * im)
+        seen_sat += sat
+    assert 200 < seen_sat < 4800
+
+
+@pytest.mark.parametrize("tau_u", [None, 10.0])
+def test_compiled_law_is_the_reference_bit_for_bit(k, tau_u):
+    """law_numba.fl_step against law.fl_step over random attitudes (tilt guard
+    and a yaw near the singular attitude included), rates, thrust states (the
+    low-thrust guard), feed-forwards, yaw references and saturated thrusts."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from vehicle_sil.dynamics import rotation_from_quat
+    from vehicle_sil.law import fl_step, law_consts, law_params
+    c = replace(load_config("hover", {"plant": "rotors"}).control, tau_u=tau_u)
+    P = law_params(c, 0.002)
+    lp = np.array(law_consts(P))
+    rng = random.Random(14 if tau_u is None else 15)
+    tilted = low = sat = 0
+    for _ in range(20000):
+        q = _unit_q(rng) if rng.random() < 0.5 else \
+            (1.0, rng.gauss(0, 0.2), rng.gauss(0, 0.2), rng.gauss(0, 1.0))
+        n = math.sqrt(sum(a * a for a in q))
+        R = rotation_from_quat(*(a / n for a in q))
+        w = tuple(rng.choice([rng.uniform(-30, 30), rng.uniform(-0.5, 0.5)]) for _ in range(3))
+        u = rng.choice([rng.uniform(-1.0, 50.0), 9.81 + rng.uniform(-0.5, 0.5), 0.0])
+        state = (u, rng.uniform(-50, 50), u + rng.uniform(-2, 2))
+        s_ff = tuple(rng.uniform(-3000, 3000) for _ in range(3))
+        yaw = (rng.uniform(-4, 4), rng.uniform(-3, 3), rng.uniform(-10, 10))
+        u_sat = rng.choice([None, None, rng.uniform(0.0, 50.0)])
+        ref = fl_step(state, w, R, s_ff, yaw, P, u_sat)
+        got = k.fl_step(*state, w, R, s_ff, yaw, lp, 0.0 if u_sat is None else u_sat, u_sat is not None)
+        assert got == (ref[0], ref[1], tuple(ref[2])), (state, w, R, s_ff, yaw, u_sat)
+        tilted += R[8] < P.cos_tilt_max
+        low += u <= P.u_min
+        sat += u_sat is not None
+    assert tilted > 1000 and low > 1000 and sat > 1000
+
+
+def test_an_onboard_stack_with_the_compiled_law_flies_as_the_reference(k):
+    """Onboard.use_kernels: hold, fly (fresh snaps, saturated thrusts), the
+    failsafe once the commands stop: the same commands and thrust states."""
+    from types import SimpleNamespace
+
+    from vehicle_sil.attitude import ATTITUDE_LAWS
+    from vehicle_sil.dynamics import quat_from_yaw, rotation_from_quat
+    from vehicle_sil.law import law_params
+    from vehicle_sil.onboard import FailsafeGains, Onboard
+    cfg = load_config("hover", {"plant": "rotors"})
+    vp = cfg.vehicle_process
+    P = law_params(cfg.control, 0.002)
+    gains = FailsafeGains(vp.failsafe_speed_gain, vp.failsafe_accel_max, vp.failsafe_descent_rate)
+    ref, fast = (Onboard(P, 200_000, gains, 0.3, quat_from_yaw(0.3), ATTITUDE_LAWS.get("fl"),
+                         cfg.control.k_theta, cfg.control.k_omega) for _ in range(2))
+    assert fast.use_kernels(k) and not ref.use_kernels(None)
+    imu = SimpleNamespace(specific_force_b=(0.0, 0.0, 9.81))
+    rng = random.Random(16)
+    modes = set()
+    for i in range(3000):
+        t_us = i * 2000
+        if 0 < i < 2000 and i % 10 == 5:
+            snap = (tuple(rng.uniform(-500, 500) for _ in range(3)),
+                    (rng.uniform(-3, 3), rng.uniform(-1, 1), 0.0))
+            assert ref.offer_snap(t_us, t_us, *snap) == fast.offer_snap(t_us, t_us, *snap)
+        R = rotation_from_quat(*_unit_q(rng)) if rng.random() < 0.05 else \
+            rotation_from_quat(*quat_from_yaw(rng.uniform(-3, 3)))
+        w = tuple(rng.uniform(-2, 2) for _ in range(3))
+        u_sat = rng.choice([None, None, None, rng.uniform(5.0, 20.0)])
+        assert fast.control(t_us, R, w, None, imu, u_sat) == ref.control(t_us, R, w, None, imu, u_sat), i
+        assert fast.thrust == ref.thrust and type(fast.thrust) is type(ref.thrust) and fast.mode == ref.mode
+        modes.add(ref.mode)
+    assert len(modes) >= 3 and fast.counters() == ref.counters()
+
+
+@pytest.mark.parametrize("fans", ["scenario", "mixed"])
+def test_compiled_dryden_wind_is_the_reference_bit_for_bit(k, fans):
+    """WindDisturbance.use_kernels (wind_numba.dryden_wind_force): forces,
+    turbulence and air velocities of 2500 periods (over two white-noise
+    blocks) at random points, velocities and attitudes, as the reference's;
+    the r3_weave wind, and a gaussian fan with a cone one and a turbulence floor."""
+    from dataclasses import replace
+
+    from vehicle_sil.dynamics import rotation_from_quat
+    from vehicle_sil.wind import FanJet, make_disturbance, wind_params_from_config
+    cfg = load_config("r3_weave", {"strategy": "fl+issgpr"})
+    prm = wind_params_from_config(cfg)
+    if fans == "mixed":
+        prm = replace(prm, turb_floor=0.3, turb_block=1000, fans=(
+            FanJet((-2.0, 0.0, 1.5), (1.0, 0.2, 0.0), 9.0, 0.3, 10.0, 4.0),
+            FanJet((2.0, 1.0, 1.0), (-1.0, 0.0, 0.1), 7.0, 0.25, 15.0, 3.0, 0.5, "cone")))
+    ref, fast = make_disturbance(cfg, prm), make_disturbance(cfg, prm)
+    assert fast.use_kernels(k) and not ref.use_kernels(None)
+    rng = random.Random(17)
+    for i in range(2500):
+        p = (rng.uniform(-4, 4), rng.uniform(-2, 2), rng.uniform(0, 3))
+        v = tuple(rng.uniform(-3, 3) for _ in range(3))
+        R = rotation_from_quat(*_unit_q(rng))
+        assert fast.force_w(i * 0.002, p, v, R) == ref.force_w(i * 0.002, p, v, R), i
+        assert (fast.last_turbulence_w, fast.last_air_w) == (ref.last_turbulence_w, ref.last_air_w), i
+    assert fast.wind_w(0.0, p) == ref.wind_w(0.0, p)
+
+
+def test_the_compiled_wind_is_only_for_dryden_turbulence(k):
+    from dataclasses import replace
+
+    from vehicle_sil.wind import make_disturbance, wind_params_from_config
+    cfg = load_config("r3_weave", {"strategy": "fl+issgpr"})
+    prm = wind_params_from_config(cfg)
+    assert not make_disturbance(cfg, replace(prm, turb_form="first_order")).use_kernels(k)
+    assert not make_disturbance(cfg, replace(prm, turb_fraction=0.0, turb_floor=0.0)).use_kernels(k)
 
 
 def test_both_processes_kernels_load_without_importing_scipy_linalg_which_stays_importable():
