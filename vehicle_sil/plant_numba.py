@@ -233,4 +233,3 @@ def rotor_step(x, u_cmd, ax, ay, az, fx, fy, fz, mp, params, dt):
     w0, w1, w2, w3 = y[13], y[14], y[15], y[16]
     u = params[2] * (w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3) * im
     return y, (f0, f1, f2, f3), (c0, c1, c2, c3), sat, (f0 + f1 + f2 + f3) * im, R, u
-

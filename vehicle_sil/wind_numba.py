@@ -24,7 +24,7 @@ def dryden_wind_force(fans, p_w, v_w, R_wb, white, i, st, kc):
 
     ``fans``: one row per fan, ``FanJet._consts`` (the cone flag 1.0 or 0.0);
     ``white[i]``: the period's five N(0, 1) draws (Dryden3's stream);
-    ``kc``: ``WindDisturbance._kernel_consts``, i.e. Dryden3's ``a, b, phi,
+    ``kc``: ``WindDisturbance._k_consts``, i.e. Dryden3's ``a, b, phi,
     lq (l00, l10, l11), c, axes``, then ``turb_fraction, turb_floor, k_h,
     k_v - k_h, n_b, 0.5 rho C_d A``."""
     px, py, pz = p_w
