@@ -13,7 +13,6 @@ Module-level functions, so that numba's on-disk cache keeps them.
 import math
 
 import numpy as np
-
 from numba import njit
 
 _TWO_PI = 2.0 * math.pi
