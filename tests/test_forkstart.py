@@ -35,10 +35,9 @@ def test_a_forked_flight_is_the_started_one_bit_for_bit(tmp_path):
     a, b = (truth_records(tmp_path / d / "vehicle.tlog") for d in ("exec", "fork"))
     assert len(a) == len(b) > 700
     assert a == b
-    for name in ("offboard_stats.json", "vehicle_stats.json"):
-        sa, sb = (json.loads((tmp_path / d / name).read_text()) for d in ("exec", "fork"))
-        key = "counts" if name.startswith("offboard") else "counters"
-        assert sa[key] == sb[key]
+    # the flight's figures too (the processes' counters hold wall-clock ones: hellos, heartbeats)
+    fa, fb = (json.loads((tmp_path / d / "summary.json").read_text())["figures"] for d in ("exec", "fork"))
+    assert fa == fb
     # the forked vehicle found its kernels loaded; the started one loaded them
     ka, kb = (json.loads((tmp_path / d / "vehicle_stats.json").read_text())["kernel_load_s"] for d in ("exec", "fork"))
     assert kb < 0.01 < ka

@@ -18,7 +18,9 @@ import time
 from pathlib import Path
 
 from configs.schema import ConfigError, config_hash, dump_yaml, load_config, resolve_duration
+from tools import forkstart
 from tools.cli import interrupt_raised
+from tools.forkstart import arm_death_signal
 from tools.provenance import commit, versions
 from tools.report import load_vehicle_log, plot_flight, strategy_text, summarize
 
@@ -188,43 +190,15 @@ def _stop_children(children: list[subprocess.Popen], backstop_s: float) -> None:
                 pass
 
 
-_prctl = None
-
-
-def _die_with_parent() -> None:
-    """In a flight's child before exec: SIGKILL when the process that started it dies
-    (PR_SET_PDEATHSIG, Linux), however it died; a killed sweep leaves no flight behind.
-    The function is looked up in the parent (:func:`_arm_death_signal`): the child of
-    a threaded process must not import between fork and exec (the import lock).
-
-    SIGINT goes back to its default: it is how this front end stops a flight
-    (:func:`_supervise`, :func:`_stop_children`), and a child that inherited it
-    ignored (``nohup quadfl ...``, a script's ``quadfl ... &``) would not stop;
-    a vehicle waiting for a ground that died before its hello then waited for the
-    backstop. The children are in their own process group, so a terminal's Ctrl-C
-    still reaches only this front end, which keeps what it inherited."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    _prctl(1, signal.SIGKILL, 0, 0, 0)
-
-
-def _arm_death_signal():
-    global _prctl
-    if _prctl is None:
-        import ctypes
-        _prctl = ctypes.CDLL(None).prctl
-    return _die_with_parent
-
-
 def _start_child(cmd: list[str], env: dict, show, children: list[subprocess.Popen]):
     """One of a flight's two processes, in its own process group, killed with this
-    one (:func:`_die_with_parent`); its stderr shown through ``show`` and kept.
+    one (:func:`tools.forkstart.die_with_parent`); its stderr shown through ``show`` and kept.
     Returns the process, its stderr lines so far and the thread reading them."""
-    from tools import forkstart
     if forkstart.ready():           # a sweep's pool worker: forked, its imports and kernels loaded
         p = forkstart.start(cmd, env)
     else:
         p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                             process_group=0, preexec_fn=_arm_death_signal())
+                             process_group=0, preexec_fn=arm_death_signal())
     children.append(p)
     err: list[str] = []
     t = threading.Thread(target=_forward, args=(p.stderr, show, sys.stderr, err), daemon=True)

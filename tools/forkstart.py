@@ -14,6 +14,8 @@ on pipes, exactly as ``tools/flight.py`` starts them with ``subprocess``.
 The two are still two processes talking MAVLink over UDP; nothing in a
 flight's maths differs (``tests/test_forkstart.py`` checks SIM_TRUTH bit for bit).
 
+Both ways of starting a child arm the same death signal (:func:`arm_death_signal`).
+
 Only a process that called :func:`preload` forks (a sweep's pool worker: one
 thread, nothing of its own open). A single ``quadfl fly`` gains nothing by it
 (it would pay the same imports before forking) and starts its processes as
@@ -55,6 +57,33 @@ def preload() -> None:
 def ready() -> bool:
     """Whether this process preloaded, so that :func:`start` may fork it."""
     return _ready
+
+
+_prctl = None
+
+
+def die_with_parent() -> None:
+    """In a flight's child before exec: SIGKILL when the process that started it dies
+    (PR_SET_PDEATHSIG, Linux), however it died; a killed sweep leaves no flight behind.
+    The function is looked up in the parent (:func:`arm_death_signal`): the child of
+    a threaded process must not import between fork and exec (the import lock).
+
+    SIGINT goes back to its default: it is how this front end stops a flight
+    (``tools/flight.py``: ``_supervise``, ``_stop_children``), and a child that inherited it
+    ignored (``nohup quadfl ...``, a script's ``quadfl ... &``) would not stop;
+    a vehicle waiting for a ground that died before its hello then waited for the
+    backstop. The children are in their own process group, so a terminal's Ctrl-C
+    still reaches only this front end, which keeps what it inherited."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    _prctl(1, signal.SIGKILL, 0, 0, 0)
+
+
+def arm_death_signal():
+    global _prctl
+    if _prctl is None:
+        import ctypes
+        _prctl = ctypes.CDLL(None).prctl
+    return die_with_parent
 
 
 class ForkedChild:
@@ -144,8 +173,7 @@ def start(cmd: list[str], env: dict) -> ForkedChild:
 
 def _child(module: str, args: list[str], env: dict, out_w: int, err_w: int) -> int:
     os.setpgid(0, 0)                                # its own process group, as process_group=0
-    from tools.flight import _arm_death_signal
-    _arm_death_signal()()                           # SIGINT to default; SIGKILL with the worker
+    arm_death_signal()()                            # SIGINT to default; SIGKILL with the worker
     for sig in (signal.SIGTERM, signal.SIGALRM, signal.SIGCHLD):
         signal.signal(sig, signal.SIG_DFL)          # the pool worker's own handlers
     os.dup2(out_w, 1)
