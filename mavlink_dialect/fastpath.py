@@ -187,6 +187,8 @@ class Packer:
         for name in HOT:
             if name not in ok:             # the dialect's layout differs: pymavlink packs it
                 setattr(self, name.lower(), self._pymavlink_packer(name))
+        if "SIM_TRUTH" not in ok:
+            self.sim_truth_state = lambda t, x, u: self.sim_truth(t, x[0:3], x[3:6], x[6:10], x[10:13], u)
 
     def _pymavlink_packer(self, name: str):
         """``pack(MAVLink_<name>_message(*args), mav)``, the class looked up when called
@@ -222,6 +224,17 @@ class Packer:
         body = _S_TRUTH.pack(64, SIGNED if sign else 0, 0, seq, mav.srcSystem, mav.srcComponent, 45004 & 0xFFFF,
                              45004 >> 16, time_usec, p[0], p[1], p[2], v[0], v[1], v[2], q[0], q[1], q[2], q[3],
                              omega[0], omega[1], omega[2], u)
+        return self._seal(body, _X_TRUTH, seq, sign)
+
+    def sim_truth_state(self, time_usec, x, u) -> bytes:
+        """:meth:`sim_truth` of a plant state ``x`` laid out as SIM_TRUTH's
+        arrays (``p, v, q, omega`` in ``x[0:13]``, the plants' state tuple):
+        the same packet, without the four slices and thirteen subscripts."""
+        mav = self.mav
+        seq = mav.seq
+        sign = mav.signing.sign_outgoing
+        body = _S_TRUTH.pack(64, SIGNED if sign else 0, 0, seq, mav.srcSystem, mav.srcComponent, 45004 & 0xFFFF,
+                             45004 >> 16, time_usec, *x[:13], u)
         return self._seal(body, _X_TRUTH, seq, sign)
 
     def fl_vehicle_state(self, time_usec, u, u_dot, u_des, mode) -> bytes:

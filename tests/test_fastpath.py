@@ -132,6 +132,21 @@ def test_pack_takes_tuples_and_numpy_arrays_as_pymavlink_does():
     assert got == md.pack(_cls("SIM_TRUTH")(42, list(p), list(p * 2), list(q), p.tolist(), 9.81), b)
 
 
+@pytest.mark.parametrize("signed", [False, True])
+def test_sim_truth_of_a_plant_state_is_sim_truth_of_its_slices(signed):
+    """The 500 Hz loop packs SIM_TRUTH from the plant's state tuple (rotor plant: 17
+    values, the rotor speeds past the 13 it reads): the same bytes, sequence and signing."""
+    import random
+    rnd = random.Random(5)
+    a, b = (_codecs(1, (1,), KEY if signed else None, 10**12, seq0=250)[0] for _ in range(2))
+    for k in range(12):
+        x = tuple(rnd.uniform(-50, 50) for _ in range(17))
+        u = rnd.uniform(0, 20)
+        got = Packer(a).sim_truth_state(2000 * k, x, u)
+        assert got == Packer(b).sim_truth(2000 * k, x[0:3], x[3:6], x[6:10], x[10:13], u)
+    assert a.seq == b.seq and a.signing.timestamp == b.signing.timestamp
+
+
 @pytest.mark.parametrize("bad", [("u", 1e39), ("mode", 256), ("mode", -1), ("time_usec", -1), ("time_usec", 2**64)])
 def test_unpackable_values_raise_as_pymavlink_and_change_nothing(bad):
     field, value = bad

@@ -57,8 +57,9 @@ from vehicle_sil.onboard import (ACCEPTED, FAILSAFE, MODE_NAMES, ON_FLOOR, STALE
                                   Onboard, is_armed, life_params)
 from vehicle_sil.mocap import MocapSchedule, mocap_odometry_fields
 from vehicle_sil.sensors import DifferencedVelocity, NoiseBlock, perturb_quaternion, perturb_rotation
-from vehicle_sil.wind import make_disturbance
+from vehicle_sil.wind import NoWind, make_disturbance
 
+_ZERO3 = (0.0, 0.0, 0.0)     # the external force of a calm run (wind.NoWind), N
 LIVENESS_PERIOD_S = 0.25     # s of wall time between checks that a silent ground's process is alive
 
 
@@ -770,9 +771,10 @@ class VehicleNode:
         gcs_div = max(1, int(round(cfg.control.law_rate_hz / cfg.vehicle_process.gcs_rate_hz)))
         lockstep = self.clock == "lockstep"
         noise = self.onboard_noise
-        pack_truth = self.truth_packer.sim_truth
+        pack_truth = self.truth_packer.sim_truth_state
         log = self.tlog.write
         disturbance = self.disturbance
+        calm = isinstance(disturbance, NoWind)      # its force is zero: not asked 500 times a second
         cascaded = self.cascaded
         onboard = self.onboard
         control = onboard.control
@@ -875,10 +877,9 @@ class VehicleNode:
                     thr_on = True
                     c.thrust_limit_entries += 1
             # ---- 5. truth and plant
-            p = plant.p_w
-            v = plant.v_w
-            log(t_us, pack_truth(t_us, p, v, plant.q_wb, w, plant.u))
-            f_ext = disturbance.force_w(t_us * 1e-6, p, v, R_true)
+            x = plant.state_tuple()
+            log(t_us, pack_truth(t_us, x, plant.u))
+            f_ext = _ZERO3 if calm else disturbance.force_w(t_us * 1e-6, x[0:3], x[3:6], R_true)
             plant.step(dt, u_cmd, alpha_b, f_ext)
             if plant.saturated:
                 u_sat = plant.achieved_u
