@@ -23,7 +23,7 @@ pip_q() { "$VENV/bin/python" -m pip install --disable-pip-version-check -q -c co
 
 if [ "$what" = demo ]; then
   pip_q .
-  "$VENV/bin/python" -m vehicle_sil.kernels      # compile the plant's kernels once, into their cache
+  "$VENV/bin/python" -m vehicle_sil.kernels      # compile the vehicle's kernels once, into their cache
   mkdir -p runs
   "$VENV/bin/quadfl" demo --out runs/demo --overwrite
   echo

@@ -1,11 +1,15 @@
-"""Compiled RK4 steps of the two plants (numba), for the 500 Hz hot path.
+"""Compiled kernels of the 500 Hz hot path (numba): the RK4 steps of the two
+plants and the rotor plant's mixer (``plant_numba.py``), the onboard FL law
+(``law_numba.py``) and the Dryden wind force (``wind_numba.py``).
 
-The reference is :func:`vehicle_sil.dynamics.rk4_step` over
+The plants' reference is :func:`vehicle_sil.dynamics.rk4_step` over
 :func:`~vehicle_sil.dynamics.ideal_derivative` (eq. ``sys2``) and
-:func:`~vehicle_sil.dynamics.rotor_derivative`: the kernels here compute the
+:func:`~vehicle_sil.dynamics.rotor_derivative`; the law's
+:func:`vehicle_sil.law.fl_step`; the wind's
+:meth:`vehicle_sil.wind.WindDisturbance.force_w`. The kernels compute the
 same expressions in the same order, in IEEE double without fast-math (numba's
-default: no reassociation, no fused multiply-add), so a compiled step returns
-the reference's state bit for bit (``tests/test_kernels.py`` checks it over
+default: no reassociation, no fused multiply-add), so each returns
+its reference's values bit for bit (``tests/test_kernels.py`` checks it over
 random states). Measured by ``python -m tools.bench``: a plant step costs
 about a quarter of the pure-Python one once the kernel is loaded.
 
@@ -112,7 +116,7 @@ def main() -> int:
             ("the cache folder cannot be written" if not _cache_ready() else "numba did not load")
         print(f"vehicle_sil.kernels: the plant runs its pure-Python step ({why})")
     else:
-        print(f"vehicle_sil.kernels: compiled plant step ready in {cache_dir()} ({took:.1f} s)")
+        print(f"vehicle_sil.kernels: compiled plant, law and wind ready in {cache_dir()} ({took:.1f} s)")
     return 0
 
 
