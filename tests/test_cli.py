@@ -368,3 +368,28 @@ def test_the_vehicle_stops_if_its_kernel_load_swallowed_an_interrupt(tmp_path):
         assert node.run() == 130            # as interrupted, at once: no hello waited for
     finally:
         link.close()
+
+
+def test_our_interrupt_inside_a_callback_prints_no_traceback(capsys, monkeypatch):
+    """A Ctrl-C raised where it cannot propagate (a ctypes callback: llvmlite's, during
+    numba's cache load, seen on CI; here a __del__) makes Python print "Exception ignored
+    ... Traceback". run_main's hook keeps it quiet once the interrupt is ours (remembered,
+    acted on after), and prints anything else as Python does."""
+    import tools.cli as cli
+
+    class Raises:
+        def __init__(self, exc):
+            self.exc = exc
+
+        def __del__(self):
+            raise self.exc
+
+    monkeypatch.setattr(sys, "unraisablehook", cli._quiet_unraisable)
+    monkeypatch.setattr(cli, "_interrupt_raised", True)
+    Raises(KeyboardInterrupt())
+    assert capsys.readouterr().err == ""
+    Raises(ValueError("a real one"))
+    assert "a real one" in capsys.readouterr().err
+    monkeypatch.setattr(cli, "_interrupt_raised", False)
+    Raises(KeyboardInterrupt())
+    assert "KeyboardInterrupt" in capsys.readouterr().err

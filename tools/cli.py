@@ -49,6 +49,18 @@ def _say_interrupted(prog: str) -> None:
         os.write(2, f"{prog}: interrupted\n".encode())
 
 
+def _quiet_unraisable(unraisable) -> None:
+    """``sys.unraisablehook`` while :func:`run_main` runs: our own Ctrl-C raised
+    inside a callback that cannot pass it on (numba's cache load runs llvmlite's
+    ctypes callbacks: "Exception ignored on calling ctypes callback function",
+    with a traceback, seen on CI) is not printed; it is remembered
+    (:func:`interrupt_raised`) and acted on when the callback returns. Anything
+    else is printed as Python prints it."""
+    if isinstance(unraisable.exc_value, KeyboardInterrupt) and _interrupt_raised:
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def _raise_interrupt(signum, frame):
     """Python's own KeyboardInterrupt, remembered: a library may turn it into
     another error or swallow it. A C extension's init interrupted mid-import
@@ -91,6 +103,7 @@ def run_main(prog: str, main: Callable[[], int],
     Ctrl-C has come, the process ends as interrupted (130, one line) whatever
     the code it hit made of it (:func:`_raise_interrupt`)."""
     quiet_interrupts(prog)
+    sys.unraisablehook = _quiet_unraisable
     known: tuple[type, ...] = ()
     try:
         try:

@@ -195,11 +195,11 @@ def _start_child(cmd: list[str], env: dict, show, children: list[subprocess.Pope
     one (:func:`tools.forkstart.die_with_parent`); its stderr shown through ``show`` and kept.
     Returns the process, its stderr lines so far and the thread reading them."""
     if forkstart.ready():           # a sweep's pool worker: forked, its imports and kernels loaded
-        p = forkstart.start(cmd, env)
+        p = forkstart.start(cmd, env, children)
     else:
         p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                              process_group=0, preexec_fn=arm_death_signal())
-    children.append(p)
+        children.append(p)
     err: list[str] = []
     t = threading.Thread(target=_forward, args=(p.stderr, show, sys.stderr, err), daemon=True)
     t.start()

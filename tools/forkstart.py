@@ -145,11 +145,18 @@ class ForkedChild:
         self.send_signal(signal.SIGKILL)
 
 
-def start(cmd: list[str], env: dict) -> ForkedChild:
+_STOPS = {signal.SIGINT, signal.SIGTERM}
+
+
+def start(cmd: list[str], env: dict, children: list | None = None) -> ForkedChild:
     """``cmd`` (``[python, "-m", MODULE, *args]``, as ``tools/flight.py``
     builds it) run in a forked child: its ``main(args)`` through the same
     ``run_main`` as the command line, so errors, Ctrl-C and exit codes are
-    the command line's. ``env`` becomes the child's environment."""
+    the command line's. ``env`` becomes the child's environment. The child is
+    appended to ``children`` (the list the caller stops on an error) before a
+    stop (SIGINT, SIGTERM: the pool worker's Stopped) can land, so that one
+    coming while it forks finds the child there; the child ends at once if
+    this process died before its death signal was armed."""
     if not _ready:
         raise RuntimeError("forkstart.start before preload")
     if len(cmd) < 3 or cmd[1] != "-m" or cmd[2] not in _MAINS:
@@ -157,25 +164,36 @@ def start(cmd: list[str], env: dict) -> ForkedChild:
     module, args = cmd[2], cmd[3:]
     out_r, out_w = os.pipe()
     err_r, err_w = os.pipe()
-    pid = os.fork()
-    if pid == 0:                                    # the child: never returns
-        code = 1
-        try:
-            os.close(out_r)
-            os.close(err_r)
-            code = _child(module, args, env, out_w, err_w)
-        finally:
-            os._exit(code)
-    os.close(out_w)
-    os.close(err_w)
-    return ForkedChild(pid, cmd, os.fdopen(out_r, "r"), os.fdopen(err_r, "r"))
+    parent = os.getpid()
+    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)
+    try:
+        pid = os.fork()
+        if pid == 0:                                # the child: never returns
+            code = 1
+            try:
+                os.close(out_r)
+                os.close(err_r)
+                code = _child(module, args, env, out_w, err_w, parent, old_mask)
+            finally:
+                os._exit(code)
+        os.close(out_w)
+        os.close(err_w)
+        child = ForkedChild(pid, cmd, os.fdopen(out_r, "r"), os.fdopen(err_r, "r"))
+        if children is not None:
+            children.append(child)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
+    return child
 
 
-def _child(module: str, args: list[str], env: dict, out_w: int, err_w: int) -> int:
+def _child(module: str, args: list[str], env: dict, out_w: int, err_w: int, parent: int, mask) -> int:
     os.setpgid(0, 0)                                # its own process group, as process_group=0
     arm_death_signal()()                            # SIGINT to default; SIGKILL with the worker
     for sig in (signal.SIGTERM, signal.SIGALRM, signal.SIGCHLD):
         signal.signal(sig, signal.SIG_DFL)          # the pool worker's own handlers
+    if os.getppid() != parent:                      # the worker died before the death signal was armed
+        return 143
+    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
     os.dup2(out_w, 1)
     os.dup2(err_w, 2)
     os.close(out_w)
