@@ -732,10 +732,11 @@ class VehicleNode:
             # the socket): about 0.7 s from numba's cache, which would otherwise add to
             # the flight's start (vehicle_sil/kernels.py)
             k0 = time.perf_counter()
-            self.plant_kernel = "numba" if self.plant.use_kernels(kernels.load()) else "python"
-            self.onboard.use_kernels(kernels.load())     # the law, compiled alike (vehicle_sil/law_numba.py)
+            k = kernels.load()
+            self.plant_kernel = "numba" if self.plant.use_kernels(k) else "python"
+            self.onboard.use_kernels(k)                  # the law, compiled alike (vehicle_sil/law_numba.py)
             if hasattr(self.disturbance, "use_kernels"):   # the wind's force (vehicle_sil/wind_numba.py)
-                self.disturbance.use_kernels(kernels.load())
+                self.disturbance.use_kernels(k)
             self.kernel_load_s = time.perf_counter() - k0
             if self.interrupted is not None and self.interrupted():
                 # an interrupt inside a C extension's init comes out as ImportError, which the
