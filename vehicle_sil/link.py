@@ -407,6 +407,13 @@ class LinkDirection:
 
     # -------------------------------------------------------------- properties
     @property
+    def fixed_delay_only(self) -> bool:
+        """Whether every packet arrives once, intact, exactly ``min_latency_us``
+        after it is sent, in send order: no draw, no rate, no trace, no
+        blackout (the model's parameters never change)."""
+        return self._plain
+
+    @property
     def min_latency_us(self) -> int:
         """Lower bound on ``arrival - t_send_us`` of every packet (earliest arrival delay)."""
         return self._min_latency_us

@@ -160,6 +160,9 @@ class VehicleNode:
             raise VehicleError(str(e)) from None
         self.up_line = DelayLine()
         self.down_line = DelayLine()
+        # lockstep: downlink packets arriving before this vehicle time are handed to the socket
+        # when sent (_early_downlink_end); 0: each at its arrival, as the radio delivers it
+        self.down_early_end = 0
 
         sn = cfg.sensors
         self.onboard_noise = NoiseBlock(seeds.rng(cfg.seed, "onboard_sensors"),
@@ -302,8 +305,9 @@ class VehicleNode:
         """Hand a packet (packed with ``self.mav``) to the downlink at the current vehicle time."""
         t = self.t_us
         self._log(t, buf)
+        early = self.down_early_end
         for t_arr, b in self.downlink.transmit_packet(t, buf):
-            self.down_line.push(t_arr, b)
+            self.down_line.push(t if t_arr < early else t_arr, b)
 
     def _send_gcs(self, msg) -> None:
         if self.gcs_sock is not None:
@@ -665,8 +669,9 @@ class VehicleNode:
             self.pose_cov, self.vel_cov, 0, m.MAV_ESTIMATOR_TYPE_MOCAP, 100)
         self._log(t_us, buf)
         arrivals = []
+        early = self.down_early_end
         for t_arr, b in self.downlink.transmit_packet(t_us, buf):
-            self.down_line.push(t_arr, b)
+            self.down_line.push(t_us if t_arr < early else t_arr, b)
             if b == buf:
                 arrivals.append(t_arr)     # a corrupted copy is refused by the ground: no answer
         self.c.poses_sent += 1
@@ -762,6 +767,37 @@ class VehicleNode:
         finally:
             self._finish()
 
+    def _early_downlink_end(self) -> int:
+        """Lockstep over a fixed-delay downlink: each packet goes to the socket
+        when it is sent, not when it arrives; the packets arriving before the
+        vehicle time returned go so (0: none; each leaves at its arrival, as
+        the radio delivers it).
+
+        Why it is the same flight: the ground has no clock of its own. What it
+        computes depends on what it receives and in which order, never on
+        when, and a fixed delay keeps the send order, which is the arrival
+        order. Its answers still act when the emulated links say (an answer's
+        send time is its pose's arrival, :meth:`_await_answer`), and what it
+        sends besides travels with its next answer (:meth:`_into_uplink`).
+        What changes is the wall time the ground has to answer in: the
+        downlink's delay (10 ms, five ticks) more of the vehicle's, so the
+        vehicle waits less (``tests/test_downlink_schedule.py``).
+
+        Not with a link that draws, limits its rate, follows a trace or has
+        blackouts (the arrival order is the link's), an uplink faster than a
+        tick (its answer, read early, could act in the tick its pose arrived,
+        which under the radio's timing left after that tick's deliveries:
+        :meth:`_answer_lag_us`), a motion-capture link
+        (two sockets: its own ordering, :meth:`_mocap_tick`), a replay, a
+        paced run (``--speed``, watched live: the radio's timing), or the
+        realtime clock. A packet arriving at or after the end never leaves
+        (the loop ends before step 3 of its last tick), as before."""
+        if (self.clock == "lockstep" and self.speed is None and self.link.kind == "udp"
+                and self.downlink.fixed_delay_only and self.uplink.min_latency_us >= self.tick_us
+                and self.mocap_line is None and not self.replaying):
+            return self.n_ticks * self.tick_us
+        return 0
+
     def _loop(self) -> None:
         cfg = self.cfg
         P = self.P
@@ -800,6 +836,7 @@ class VehicleNode:
         gcs_sock = self.gcs_sock
         u_sat = self.u_sat      # the thrust the actuators achieved last period if they saturated
         sat_on = False          # the mixer saturated last period
+        self.down_early_end = self._early_downlink_end()
         for k in range(n_ticks + 1):
             t_us = k * tick
             self.t_us = t_us
