@@ -374,9 +374,12 @@ class GroundNode:
 
     def run(self) -> int:
         try:
-            self.handshake()
+            # before the hello, not after: the vehicle's loop starts as the handshake ends, and a
+            # collection then (tens of ms after the learner's kernels are loaded) held its
+            # first answers, at the start of every flight
             gc.collect()
             gc.freeze()         # keep full collections off the dialect's objects (see vehicle_sil.node)
+            self.handshake()
             c0 = time.process_time()
             try:
                 self._loop()

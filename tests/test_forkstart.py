@@ -84,3 +84,15 @@ def test_start_needs_a_preload_and_a_node_module():
     if not forkstart.ready():
         with pytest.raises(RuntimeError):
             forkstart.start([sys.executable, "-m", "offboard.cli"], {})
+
+
+def _freeze_count() -> int:
+    import gc
+    return gc.get_freeze_count()
+
+
+def test_a_preloaded_worker_has_frozen_what_its_flights_inherit():
+    """Each forked node collects at its start (the nodes' run); with the preload frozen,
+    that walks only what the child made, not the worker's imports and kernels."""
+    with _pool() as ex:
+        assert ex.submit(_freeze_count).result() > 10_000

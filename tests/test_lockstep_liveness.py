@@ -157,3 +157,44 @@ def test_a_zero_uplink_latency_does_not_wait_for_an_answer_to_a_pose_not_yet_sen
     capsys.readouterr()
     print_summary(out, json.loads((out / "summary.json").read_text()))
     assert "step response: none, the flight ended before the step" in capsys.readouterr().out
+
+
+def test_the_ground_collects_before_its_hello_not_as_the_vehicle_starts(tmp_path, monkeypatch):
+    """The vehicle's loop starts as the handshake ends: a collection of the ground's
+    heap then (26-83 ms measured with the learner's kernels loaded) held the
+    flight's first answers. The ground freezes its heap before it says hello."""
+    import gc
+
+    from configs.schema import load_config
+    from offboard.node import GroundNode
+    from tools.cli import open_link
+
+    import socket
+    cfg = load_config("r3_weave", {"strategy": "fl+issgpr"})
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)     # a free port for the vehicle's place
+    vehicle.bind(("127.0.0.1", 0))
+    addr = vehicle.getsockname()
+    link = open_link(f"udpout:127.0.0.1:{addr[1]}", "--vehicle", cfg, listen=False)
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def handshake(self):
+        seen.append(gc.get_freeze_count())
+        raise Stop
+
+    monkeypatch.setattr(GroundNode, "handshake", handshake)
+    frozen = gc.get_freeze_count()
+    try:
+        node = GroundNode(cfg, link, addr, str(tmp_path / "offboard.tlog"))
+        try:
+            node.run()
+        except Stop:
+            pass
+    finally:
+        link.close()
+        vehicle.close()
+        if not frozen:
+            gc.unfreeze()
+    assert seen and seen[0] > 10_000

@@ -23,6 +23,7 @@ before; so does a Ray worker (many threads: fork is not safe there).
 """
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import subprocess
@@ -39,7 +40,8 @@ _ready = False
 def preload() -> None:
     """Import what both nodes import and load their compiled kernels (numba's
     cache: ``vehicle_sil/kernels.py``, ``offboard/issgpr.py``); from now on
-    :func:`ready`. Nothing here reads a configuration or opens a socket."""
+    :func:`ready`, and all of it frozen (``gc.freeze``). Nothing here reads a
+    configuration or opens a socket."""
     global _ready
     import mavlink_dialect as md
     import offboard.cli
@@ -51,6 +53,10 @@ def preload() -> None:
     md.dialect()
     kernels.load()
     issgpr._kernels()
+    # what the flights inherit, out of the collector's reach: each child's own collection at its
+    # start (the nodes' run) then walks only what it made, and touches no inherited page
+    gc.collect()
+    gc.freeze()
     _ready = True
 
 
