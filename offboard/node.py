@@ -126,6 +126,7 @@ class GroundNode:
         self.dist_every = max(1, round(cfg.control.pose_rate_hz / cfg.ground.disturbance_rate_hz))
         self.compute_s: list[float] = []
         self.done = False
+        self.after_hello: list = []     # what came in with the vehicle's hello (handshake), for the loop
         self.replayed = None          # a list while replaying a log (offboard/replay.py)
         # the ground-station face (--gcs: offboard/gcs.py), the one system a ground station sees
         self.gcs = None
@@ -336,7 +337,8 @@ class GroundNode:
                 next_send = now + 0.5
             if not self.link.wait(min(next_send, next_check) - now):
                 continue
-            for msg in self._recv():
+            msgs = self._recv()
+            for i, msg in enumerate(msgs):
                 self.tlog.write(0, msg.get_msgbuf())
                 if msg.get_type() == "FL_HELLO":
                     self._check_hello(msg)
@@ -345,6 +347,10 @@ class GroundNode:
                     self._say(f"connected to the vehicle at {self.where}: "
                               f"{c.trajectory.kind} reference, controller {c.controller}, "
                               f"compensation {c.compensation}")
+                    # the flight's first packets, read with the hello (the vehicle's clock starts
+                    # as it answers, and it may send a pose at once): the loop's, not dropped, or
+                    # lockstep would wait for their answers forever
+                    self.after_hello = msgs[i + 1:]
                     return
 
     def _check_hello(self, msg) -> None:
@@ -416,6 +422,10 @@ class GroundNode:
         also = () if self.pose_sock is None else (self.pose_sock,)     # the bridge's socket (mocap)
         if self.gcs is not None:
             also = (*also, self.gcs.sock)
+        msgs, self.after_hello = self.after_hello, []
+        for msg in msgs:
+            if not self.done:
+                self._on_message(msg)
         while not self.done:
             self._timesync_tick()
             if not self.link.wait(wait, also):

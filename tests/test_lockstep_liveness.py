@@ -198,3 +198,56 @@ def test_the_ground_collects_before_its_hello_not_as_the_vehicle_starts(tmp_path
         if not frozen:
             gc.unfreeze()
     assert seen and seen[0] > 10_000
+
+
+def test_a_pose_that_comes_with_the_vehicles_hello_is_answered(tmp_path):
+    """The vehicle's clock starts as it answers the ground's hello, and over a
+    fixed-delay downlink its first pose goes at once (vehicle_sil.node
+    ._early_downlink_end): the ground may read it in the same drain as the
+    hello. Its handshake returned on the hello and dropped the rest, and the
+    vehicle then waited for that answer until the backstop (seen in
+    tests/test_sweep.py, a 240 s timeout). Here everything the vehicle says,
+    its goodbye included, is in the ground's socket before it reads any."""
+    import socket
+
+    import mavlink_dialect as md
+    from configs.schema import load_config, shared_hash
+    from mavlink_dialect.fastpath import Packer
+    from offboard.node import GroundNode
+    from tools.cli import open_link
+
+    cfg = load_config("r1_step", {"duration": 1.0})
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    addr = vehicle.getsockname()
+    link = open_link(f"udpout:127.0.0.1:{addr[1]}", "--vehicle", cfg, listen=False)
+    m, mav = md.dialect(), md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID)
+    hb = m.MAVLink_heartbeat_message(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_GENERIC, 0, 0, m.MAV_STATE_STANDBY, 3)
+    hello = m.MAVLink_fl_hello_message(md.DIALECT_HASH, shared_hash(cfg), 1, m.FL_ROLE_VEHICLE)
+    p = Packer(mav)
+    cov = [0.0] * 21
+    pose = (p.fl_vehicle_state(0, 9.81, 0.0, 9.81, 0)
+            + p.odometry(0, m.MAV_FRAME_LOCAL_NED, m.MAV_FRAME_LOCAL_NED, 0.0, 0.0, -1.0, (1.0, 0.0, 0.0, 0.0),
+                         0.0, 0.0, 0.0, 0.0, 0.0, 0.0, cov, cov, 0, m.MAV_ESTIMATOR_TYPE_MOCAP, 100))
+    bye = m.MAVLink_heartbeat_message(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_GENERIC, 0, 0, m.MAV_STATE_POWEROFF, 3)
+    ground_port = link.local_address()[1]
+    for buf in (md.pack(hb, mav) + md.pack(hello, mav), pose, md.pack(bye, mav)):
+        vehicle.sendto(buf, ("127.0.0.1", ground_port))
+    try:
+        node = GroundNode(cfg, link, addr, str(tmp_path / "offboard.tlog"))
+        assert node.run() == 0
+    finally:
+        link.close()
+    vehicle.setblocking(False)
+    got = []
+    while True:
+        try:
+            got.append(vehicle.recv(65536))
+        except BlockingIOError:
+            break
+    vehicle.close()
+    assert node.counts["poses"] == 1 and node.counts["replies"] == 1, node.counts
+    from mavlink_dialect.wire import Receiver
+    rx = Receiver(md.new_mavlink(md.VEHICLE_SYSID, md.VEHICLE_COMPID), md.GROUND_SYSID)
+    answers = [x for d in got for x in rx.decode_datagram(d) if x.get_type() == "FL_SNAP_FF"]
+    assert [a.time_usec for a in answers] == [0]
