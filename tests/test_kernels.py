@@ -274,3 +274,152 @@ def test_both_processes_kernels_load_without_importing_scipy_linalg_which_stays_
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                        cwd=Path(__file__).resolve().parents[1])
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr[-2000:]
+
+
+def _stack(cfg, k):
+    """A flight's plant, onboard stack, wind and onboard noise as the node makes
+    them, compiled (``k``) or not."""
+    from vehicle_sil import seeds
+    from vehicle_sil.dynamics import quat_from_yaw
+    from vehicle_sil.law import law_params
+    from vehicle_sil.onboard import FailsafeGains, Onboard
+    from vehicle_sil.sensors import NoiseBlock
+    from vehicle_sil.wind import make_disturbance
+    vp = cfg.vehicle_process
+    plant = make_plant(cfg)
+    ob = Onboard(law_params(cfg.control, 0.002), int(vp.command_hold_s * 1e6),
+                 FailsafeGains(vp.failsafe_speed_gain, vp.failsafe_accel_max, vp.failsafe_descent_rate),
+                 0.0, quat_from_yaw(0.0), None, cfg.control.k_theta, cfg.control.k_omega)
+    wind = make_disturbance(cfg)
+    noise = NoiseBlock(seeds.rng(cfg.seed, "onboard_sensors"), [1e-3] * 3 + [2e-3] * 3, block=300)
+    for part in (plant, ob, wind):
+        if hasattr(part, "use_kernels"):
+            part.use_kernels(k)
+    return plant, ob, wind, noise
+
+
+def _reference_tick(t_us, plant, ob, wind, noise, u_sat):
+    """Steps 4 and 5 of VehicleNode._loop as separate calls (the node's fallback)."""
+    from vehicle_sil.sensors import perturb_rotation
+    from vehicle_sil.wind import NoWind
+    nb = noise.next()
+    R_true = plant.R_wb
+    R_est = perturb_rotation(R_true, nb[3], nb[4], nb[5])
+    w = plant.omega_b
+    u_cmd, alpha_b = ob.control(t_us, R_est, (w[0] + nb[0], w[1] + nb[1], w[2] + nb[2]), None, plant, u_sat)
+    x = plant.state_tuple()
+    f = (0.0, 0.0, 0.0) if isinstance(wind, NoWind) else wind.force_w(t_us * 1e-6, x[0:3], x[3:6], R_true)
+    plant.step(0.002, u_cmd, alpha_b, f)
+    return u_cmd
+
+
+def _same_stacks(a, b):
+    (pa, oa, wa, na), (pb, ob, wb, nb) = a, b
+    assert pa.state_tuple() == pb.state_tuple()
+    assert (pa.R_wb, pa.u, pa.achieved_u, pa.saturated, pa.rotor_thrust_cmd, pa.rotor_speed_cmd,
+            pa.achieved_alpha_b, pa.specific_force_b) == (pb.R_wb, pb.u, pb.achieved_u, pb.saturated,
+                                                          pb.rotor_thrust_cmd, pb.rotor_speed_cmd,
+                                                          pb.achieved_alpha_b, pb.specific_force_b)
+    assert oa.thrust == ob.thrust and type(oa.thrust) is type(ob.thrust)
+    assert (oa.mode, oa.counters(), oa.fs_entry) == (ob.mode, ob.counters(), ob.fs_entry)
+    if hasattr(wa, "last_air_w"):
+        assert (wa.last_turbulence_w, wa.last_air_w) == (wb.last_turbulence_w, wb.last_air_w)
+    assert na._i == nb._i
+
+
+@pytest.mark.parametrize("scenario", ["hover", "r3_weave"])
+@pytest.mark.parametrize("tau_u", [None, 10.0])
+def test_fused_tick_is_the_separate_calls_bit_for_bit(k, scenario, tau_u):
+    """tick_numba.fl_rotor_tick through FusedTick.run against the reference
+    (sensors.perturb_rotation, law.fl_step, wind.WindDisturbance.force_w,
+    rk4_step over rotor_derivative, with no kernel at all) over random plant
+    states (tilt guard, low thrust, saturated rotors), thrust states,
+    commands and yaw references; calm and with the R3 wind (thrust error 3 %)."""
+    from vehicle_sil.law import ThrustState
+    from vehicle_sil.tick import FusedTick
+    cfg = load_config(scenario, {"plant": "rotors", "control": {"tau_u": tau_u}, "strategy": "fl"})
+    fast, ref = _stack(cfg, k), _stack(cfg, None)
+    tick = FusedTick.make(k, fast[0], fast[1], fast[2], fast[3], 0.002)
+    assert tick is not None and FusedTick.make(None, *ref, 0.002) is None
+    rng = random.Random(21 if tau_u is None else 22)
+    tilted = low = sat = 0
+    for i in range(3000):
+        t_us = i * 2000
+        q = _unit_q(rng) if rng.random() < 0.3 else \
+            (1.0, rng.gauss(0, 0.1), rng.gauss(0, 0.1), rng.gauss(0, 1.0))
+        x = tuple(rng.uniform(-3, 3) for _ in range(6)) + q + \
+            tuple(rng.uniform(-5, 5) for _ in range(3)) + tuple(rng.uniform(0, 1000) for _ in range(4))
+        n = math.sqrt(sum(a * a for a in x[6:10]))
+        x = x[:6] + tuple(a / n for a in x[6:10]) + x[10:]
+        u = rng.choice([rng.uniform(-1.0, 30.0), 9.81 + rng.uniform(-0.5, 0.5), 0.0])
+        th = ThrustState(u, rng.uniform(-50, 50), u + rng.uniform(-2, 2))
+        snap = (tuple(rng.uniform(-3000, 3000) for _ in range(3)),
+                (rng.uniform(-4, 4), rng.uniform(-3, 3), rng.uniform(-10, 10)))
+        was_sat = rng.random() < 0.3
+        u_ach = rng.uniform(0.0, 30.0)
+        for plant, ob, _, _ in (fast, ref):
+            plant._x = x                      # a state of the test's choosing, as the reference left it
+            plant._saturated, plant._achieved_u = was_sat, u_ach
+            ob.thrust = th
+            assert ob.offer_snap(t_us, t_us, *snap) == "accepted"
+        assert fast[1].law_plain(t_us)
+        u_ref = _reference_tick(t_us, *ref, u_ach if was_sat else None)
+        assert tick.run() == u_ref, i
+        _same_stacks(fast, ref)
+        tilted += fast[1]._tilt_on
+        low += fast[1]._low_on
+        sat += fast[0].saturated
+    assert tilted > 300 and low > 300 and 100 < sat < 2900
+
+
+def test_a_flight_alternating_fused_and_separate_ticks_is_the_reference(k):
+    """The node's choice each period (Onboard.law_plain): fused in HOLD and
+    FLY, the separate calls in the failsafe after the commands stop and when
+    they come back; each state the other path left is taken up. A flight in
+    the R3 wind against one with no kernel at all: the same, period by period."""
+    from vehicle_sil.tick import FusedTick
+    cfg = load_config("r3_weave", {"strategy": "fl"})
+    fast, ref = _stack(cfg, k), _stack(cfg, None)
+    tick = FusedTick.make(k, *fast, 0.002)
+    rng = random.Random(23)
+    u_sat = {id(fast): None, id(ref): None}
+    kinds = set()
+    for i in range(4000):
+        t_us = i * 2000
+        if 20 <= i < 1500 and i % 5 == 0 or i > 2200 and i % 5 == 0:     # the failsafe between (hold 0.5 s)
+            snap = (tuple(rng.uniform(-300, 300) for _ in range(3)), (rng.uniform(-1, 1), 0.0, 0.0))
+            for _, ob, _, _ in (fast, ref):
+                ob.offer_snap(t_us, t_us, *snap)
+        for stack in (fast, ref):
+            plant, ob = stack[0], stack[1]
+            if stack is fast and ob.law_plain(t_us):
+                tick.run()
+                kinds.add(("fused", ob.mode))
+            else:
+                _reference_tick(t_us, *stack, u_sat[id(stack)])
+                if stack is fast:
+                    kinds.add(("separate", ob.mode))
+            u_sat[id(stack)] = plant.achieved_u if plant.saturated else None
+        _same_stacks(fast, ref)
+    assert kinds == {("fused", 0), ("fused", 1), ("separate", 2)}, kinds
+
+
+def test_the_compiled_tick_is_compiled_again_when_what_it_calls_changed(tmp_path, monkeypatch):
+    """numba's cache stamps tick_numba.py only: a digest of the kernels it calls
+    is kept beside it, and a different one (or none) empties its cache first."""
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+
+    class Dispatcher:
+        emptied = 0
+
+        def recompile(self):
+            self.emptied += 1
+
+    d = Dispatcher()
+    kernels._fresh_if_stale(d, "abc")              # nothing kept: emptied
+    kernels._mark_fresh("abc")
+    kernels._fresh_if_stale(d, "abc")              # the same sources: kept
+    kernels._fresh_if_stale(d, "abd")              # changed: emptied
+    assert d.emptied == 2
+    assert (tmp_path / kernels._TICK_STAMP).read_text().strip() == "abc"
+    assert len(kernels._tick_sources()) == 64

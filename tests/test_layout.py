@@ -107,7 +107,8 @@ def test_no_import_cycle():
 
 PURE = ["vehicle_sil.law", "vehicle_sil.onboard", "vehicle_sil.dynamics", "vehicle_sil.sensors",
         "vehicle_sil.link", "vehicle_sil.link_config", "vehicle_sil.wind", "vehicle_sil.attitude",
-        "vehicle_sil.seeds", "vehicle_sil.floor", "vehicle_sil.land_detector", "offboard.trajectory", "offboard.feedforward", "offboard.disturbance",
+        "vehicle_sil.seeds", "vehicle_sil.floor", "vehicle_sil.land_detector", "vehicle_sil.tick",
+        "offboard.trajectory", "offboard.feedforward", "offboard.disturbance",
         "offboard.controller", "offboard.pose_source", "offboard.issgpr", "offboard.l1",
         "offboard.cascade", "offboard.hyperparams", "offboard.minsnap", "offboard.kinds", "offboard.flatness",
         "offboard.waypoints", "offboard.samples", "offboard.trajfiles", "offboard.shapes",

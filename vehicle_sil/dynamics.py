@@ -619,7 +619,7 @@ class RotorPlant(_RigidBody):
     """
 
     __slots__ = ("_params", "_mixer", "_k_f",
-                 "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_omega_mix", "_fparams", "_mix",
+                 "_f_cmd", "_w_cmd", "_saturated", "_achieved_u", "_x_mix", "_fparams", "_mix",
                  "_mix_flat", "_step_k", "_step_consts", "_derived_of", "_R", "_u")
     _KERNEL_NAME = "rotor_rk4"
 
@@ -646,13 +646,13 @@ class RotorPlant(_RigidBody):
         self._f_ext_w = _ZERO3
         self._saturated = False
         self._achieved_u = 4.0 * f_h / m
-        self._omega_mix = _ZERO3
+        self._x_mix = self._x         # the state the mixer read at the last step (its omega_b)
         self._rk4 = _rotor_rk4_ref
         self._mix = None                # the compiled mixer, once use_kernels has swapped it in
         self._mix_flat = None
         self._step_k = None             # the compiled mixer + step in one call (plant_numba.rotor_step)
         self._step_consts = None
-        self._derived_of = None         # the state whose R_wb and u rotor_step gave (_R, _u)
+        self._derived_of = None         # the state whose R_wb (None: not given) and u came with it (_R, _u)
         self._R = self._u = None
         self._sense_floor()
 
@@ -720,7 +720,7 @@ class RotorPlant(_RigidBody):
             self._f_cmd = f
             self._w_cmd = w_cmd
             self._saturated = sat
-            self._omega_mix = x[10:13]
+            self._x_mix = x
             return
         if self._mix is not None:
             r = self._mix(float(u_cmd) * self._thrust_gain, float(alpha_b[0]), float(alpha_b[1]),
@@ -747,7 +747,25 @@ class RotorPlant(_RigidBody):
         self._w_cmd = w_cmd
         self._saturated = sat
         self._achieved_u = (f[0] + f[1] + f[2] + f[3]) * im
-        self._omega_mix = x[10:13]
+        self._x_mix = x
+
+    def took_step(self, x: tuple, y: tuple, f_ext_w: Vec3, f_rot: tuple, w_cmd: tuple, sat: bool,
+                  achieved_u: float, u: float) -> None:
+        """The plant as :meth:`step` away from the floor leaves it, after the
+        compiled tick (vehicle_sil/tick_numba.py) stepped it from ``x`` (its
+        state then) to ``y``: ``plant_numba.rotor_step``'s results, the force
+        applied (N, world) and the thrust acceleration of ``y``."""
+        self._x = y
+        self._derived_of = y
+        self._R = None
+        self._u = u
+        self._a_contact = None
+        self._f_ext_w = f_ext_w
+        self._f_cmd = f_rot
+        self._w_cmd = w_cmd
+        self._saturated = sat
+        self._achieved_u = achieved_u
+        self._x_mix = x
 
     # -- read-only state ------------------------------------------------
 
@@ -772,7 +790,10 @@ class RotorPlant(_RigidBody):
         the state it made)."""
         x = self._x
         if self._derived_of is x:
-            return self._R
+            R = self._R
+            if R is None:
+                R = self._R = rotation_from_quat(*x[6:10])
+            return R
         return rotation_from_quat(*x[6:10])
 
     @property
@@ -805,7 +826,7 @@ class RotorPlant(_RigidBody):
         ``alpha_b`` unless :attr:`saturated`."""
         f0, f1, f2, f3 = self._f_cmd
         g, im, kf, km, d, jx, jy, jz, ijx, ijy, ijz, itm = self._params
-        wx, wy, wz = self._omega_mix
+        wx, wy, wz = self._x_mix[10:13]
         c = km / kf
         return ((d * (f0 + f1 - f2 - f3) - (jz - jy) * wy * wz) * ijx,
                 (d * (f1 + f2 - f0 - f3) - (jx - jz) * wz * wx) * ijy,

@@ -1,12 +1,15 @@
 """Compiled kernels of the 500 Hz hot path (numba): the RK4 steps of the two
 plants and the rotor plant's mixer (``plant_numba.py``), the onboard FL law
-(``law_numba.py``) and the Dryden wind force (``wind_numba.py``).
+(``law_numba.py``), the Dryden wind force (``wind_numba.py``), and the tick
+that runs the attitude estimate, the law, the wind and the rotor plant's
+step in one call (``tick_numba.py``, for :class:`vehicle_sil.tick.FusedTick`).
 
 The plants' reference is :func:`vehicle_sil.dynamics.rk4_step` over
 :func:`~vehicle_sil.dynamics.ideal_derivative` (eq. ``sys2``) and
 :func:`~vehicle_sil.dynamics.rotor_derivative`; the law's
 :func:`vehicle_sil.law.fl_step`; the wind's
-:meth:`vehicle_sil.wind.WindDisturbance.force_w`. The kernels compute the
+:meth:`vehicle_sil.wind.WindDisturbance.force_w`; the tick's, those calls one
+after the other as the node's loop makes them. The kernels compute the
 same expressions in the same order, in IEEE double without fast-math (numba's
 default: no reassociation, no fused multiply-add), so each returns
 its reference's values bit for bit (``tests/test_kernels.py`` checks it over
@@ -57,7 +60,7 @@ def disabled() -> bool:
 
 def load():
     """The compiled kernels (a namespace with ``ideal_rk4``, ``rotor_rk4``, ``mix``, ``rotor_step``,
-    ``fl_step``, ``dryden_wind_force``),
+    ``fl_step``, ``dryden_wind_force``, ``fl_rotor_tick``),
     or ``None`` (numba missing, disabled, or failing: the reference runs)."""
     global _loaded, _kernels
     if _loaded:
@@ -99,9 +102,60 @@ def _build():
     # WindDisturbance.use_kernels: the fans as rows of an array, the white noise its block and row
     nw.dryden_wind_force(np.ones((1, 12)), (0.0,) * 3, (0.0,) * 3, eye, np.ones((2, 5)), 1, np.zeros(11),
                          np.ones(28))
+    # FusedTick (vehicle_sil/tick.py): its state and constants as arrays, the noise rows as their blocks
+    from vehicle_sil import tick as tk
+    from vehicle_sil import tick_numba as nt
+    _fresh_if_stale(nt.fl_rotor_tick, _tick_sources())
+    st = np.zeros(tk.ST_SIZE)
+    st[tk.ST_X + 6] = 1.0
+    nt.fl_rotor_tick(st, np.ones(tk.C_SIZE), np.ones((1, 12)), np.zeros((2, 6)), 1, np.zeros((2, 5)), 1,
+                     np.zeros(11))
+    _mark_fresh(_tick_sources())
     return types.SimpleNamespace(ideal_rk4=nb.ideal_rk4, rotor_rk4=nb.rotor_rk4, mix=nb.mix,
                                  rotor_step=nb.rotor_step, fl_step=nl.fl_step,
-                                 dryden_wind_force=nw.dryden_wind_force)
+                                 dryden_wind_force=nw.dryden_wind_force, fl_rotor_tick=nt.fl_rotor_tick)
+
+
+#: what the compiled tick calls or reads (numba's cache stamps the kernel's own file only)
+_TICK_DEPENDS = ("law_numba.py", "plant_numba.py", "wind_numba.py", "tick.py")
+_TICK_STAMP = "tick_numba.depends"
+
+
+def _tick_sources() -> str:
+    """A digest of the sources :data:`_TICK_DEPENDS` names."""
+    import hashlib
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    h = hashlib.sha256()
+    for name in _TICK_DEPENDS:
+        with open(os.path.join(here, name), "rb") as f:
+            h.update(f.read())
+    return h.hexdigest()
+
+
+def _fresh_if_stale(dispatcher, digest: str) -> None:
+    """Drop ``dispatcher``'s cached code when what it calls changed since it
+    was cached (the digest kept beside it differs, or none is kept): its
+    next call compiles it afresh (``recompile`` with nothing compiled yet
+    empties its cache)."""
+    try:
+        with open(os.path.join(cache_dir(), _TICK_STAMP)) as f:
+            kept = f.read().strip()
+    except OSError:
+        kept = None
+    if kept != digest:
+        dispatcher.recompile()
+
+
+def _mark_fresh(digest: str) -> None:
+    """Keep ``digest`` beside the compiled tick, which is now compiled from those sources."""
+    path = os.path.join(cache_dir(), _TICK_STAMP)
+    try:
+        with open(path + ".tmp", "w") as f:
+            f.write(digest + "\n")
+        os.replace(path + ".tmp", path)
+    except OSError:
+        pass
 
 
 def main() -> int:
@@ -116,7 +170,8 @@ def main() -> int:
             ("the cache folder cannot be written" if not _cache_ready() else "numba did not load")
         print(f"vehicle_sil.kernels: the plant runs its pure-Python step ({why})")
     else:
-        print(f"vehicle_sil.kernels: compiled plant, law and wind ready in {cache_dir()} ({took:.1f} s)")
+        print(f"vehicle_sil.kernels: compiled plant, law, wind and tick ready in {cache_dir()} "
+              f"({took:.1f} s)")
     return 0
 
 

@@ -57,6 +57,7 @@ from vehicle_sil.onboard import (ACCEPTED, FAILSAFE, MODE_NAMES, ON_FLOOR, STALE
                                   Onboard, is_armed, life_params)
 from vehicle_sil.mocap import MocapSchedule, mocap_odometry_fields
 from vehicle_sil.sensors import DifferencedVelocity, NoiseBlock, perturb_quaternion, perturb_rotation
+from vehicle_sil.tick import FusedTick
 from vehicle_sil.wind import NoWind, make_disturbance
 
 _ZERO3 = (0.0, 0.0, 0.0)     # the external force of a calm run (wind.NoWind), N
@@ -187,6 +188,7 @@ class VehicleNode:
             life=life_params(cfg))
         self.f_e = (0.0, 0.0, 0.0)
         self.u_sat = None
+        self.fused = None       # steps 4 and 5 in one compiled call where plain (vehicle_sil/tick.py)
 
         # lockstep bookkeeping
         self.awaiting: list[list] = []   # [pose_time_us, deadline_us, answered]
@@ -737,6 +739,9 @@ class VehicleNode:
             self.onboard.use_kernels(k)                  # the law, compiled alike (vehicle_sil/law_numba.py)
             if hasattr(self.disturbance, "use_kernels"):   # the wind's force (vehicle_sil/wind_numba.py)
                 self.disturbance.use_kernels(k)
+            # all of them in one call, in the periods that are the law alone (vehicle_sil/tick_numba.py)
+            self.fused = FusedTick.make(k, self.plant, self.onboard, self.disturbance, self.onboard_noise,
+                                        self.dt)
             self.kernel_load_s = time.perf_counter() - k0
             if self.interrupted is not None and self.interrupted():
                 # an interrupt inside a C extension's init comes out as ImportError, which the
@@ -800,6 +805,8 @@ class VehicleNode:
         gcs_sock = self.gcs_sock
         u_sat = self.u_sat      # the thrust the actuators achieved last period if they saturated
         sat_on = False          # the mixer saturated last period
+        fused = self.fused
+        plain = onboard.law_plain
         for k in range(n_ticks + 1):
             t_us = k * tick
             self.t_us = t_us
@@ -859,17 +866,27 @@ class VehicleNode:
             if gcs_sock is not None and k % gcs_div == 0:
                 self._gcs_out(t_us)
                 self._drain_gcs()
-            # ---- 4. sense and control
-            nb = noise.next()
-            R_true = plant.R_wb
-            R_est = perturb_rotation(R_true, nb[3], nb[4], nb[5])
-            w = plant.omega_b
-            omega_b = (w[0] + nb[0], w[1] + nb[1], w[2] + nb[2])
-            q_est = perturb_quaternion(plant.q_wb, nb[3], nb[4], nb[5]) if cascaded else None
-            mode = onboard.mode
-            u_cmd, alpha_b = control(t_us, R_est, omega_b, q_est, plant, u_sat)
-            if onboard.mode != mode:
-                self._announce_mode()
+            if fused is not None and plain(t_us):
+                # ---- 4 and 5 in one compiled call: the law alone this period (no mode change)
+                log(t_us, pack_truth(t_us, plant.state_tuple(), plant.u))
+                u_cmd = fused.run()     # the saturated thrust of last period is the plant's, as u_sat is
+            else:
+                # ---- 4. sense and control
+                nb = noise.next()
+                R_true = plant.R_wb
+                R_est = perturb_rotation(R_true, nb[3], nb[4], nb[5])
+                w = plant.omega_b
+                omega_b = (w[0] + nb[0], w[1] + nb[1], w[2] + nb[2])
+                q_est = perturb_quaternion(plant.q_wb, nb[3], nb[4], nb[5]) if cascaded else None
+                mode = onboard.mode
+                u_cmd, alpha_b = control(t_us, R_est, omega_b, q_est, plant, u_sat)
+                if onboard.mode != mode:
+                    self._announce_mode()
+                # ---- 5. truth and plant
+                x = plant.state_tuple()
+                log(t_us, pack_truth(t_us, x, plant.u))
+                f_ext = _ZERO3 if calm else disturbance.force_w(t_us * 1e-6, x[0:3], x[3:6], R_true)
+                plant.step(dt, u_cmd, alpha_b, f_ext)
             if 0.0 < u_cmd < u_max or onboard.mode in ON_FLOOR:     # stopped or spooling: not the law's limit
                 thr_on = False
             else:
@@ -877,11 +894,6 @@ class VehicleNode:
                 if not thr_on:
                     thr_on = True
                     c.thrust_limit_entries += 1
-            # ---- 5. truth and plant
-            x = plant.state_tuple()
-            log(t_us, pack_truth(t_us, x, plant.u))
-            f_ext = _ZERO3 if calm else disturbance.force_w(t_us * 1e-6, x[0:3], x[3:6], R_true)
-            plant.step(dt, u_cmd, alpha_b, f_ext)
             if plant.saturated:
                 u_sat = plant.achieved_u
                 c.mixer_sat_ticks += 1

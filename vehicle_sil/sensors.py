@@ -19,16 +19,37 @@ class NoiseBlock:
         self._rng = rng
         self._sig = np.asarray(sigmas, float)
         self._block = block
-        self._rows: list = []
+        self._arr = np.empty((0, self._sig.size))   # the block drawn last
+        self._rows: list | None = []                # the same as lists of floats, made when first asked
+        self._n = 0                                 # its rows
+        self._i = 0
+
+    def _draw(self) -> None:
+        self._arr = self._rng.standard_normal((self._block, self._sig.size)) * self._sig
+        self._rows = None
+        self._n = self._block
         self._i = 0
 
     def next(self) -> list[float]:
-        if self._i >= len(self._rows):
-            self._rows = (self._rng.standard_normal((self._block, self._sig.size)) * self._sig).tolist()
-            self._i = 0
-        row = self._rows[self._i]
+        if self._i >= self._n:
+            self._draw()
+        rows = self._rows
+        if rows is None:
+            rows = self._rows = self._arr.tolist()
+        row = rows[self._i]
         self._i += 1
         return row
+
+    def next_index(self) -> tuple[np.ndarray, int]:
+        """The next row as ``(block, index)``, unconverted (the compiled tick
+        reads it there, vehicle_sil/tick_numba.py): the same stream, and the
+        same count, as :meth:`next`, with which it may alternate."""
+        i = self._i
+        if i >= self._n:
+            self._draw()
+            i = 0
+        self._i = i + 1
+        return self._arr, i
 
 
 def perturb_rotation(R: tuple, dx: float, dy: float, dz: float) -> tuple:

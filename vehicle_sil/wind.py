@@ -541,6 +541,16 @@ class WindDisturbance:
         self._k = kernels.dryden_wind_force
         return True
 
+    def compiled_parts(self):
+        """What the compiled tick (vehicle_sil/tick_numba.py) needs to compute
+        :meth:`force_w` itself, as the compiled force does: ``(fans, consts,
+        state, next_row)`` (``state`` stepped in place, ``next_row()`` the
+        turbulence's white-noise row as ``(block, index)``); None unless
+        :meth:`use_kernels` swapped the compiled force in."""
+        if self._k is None:
+            return None
+        return self._k_fans, self._k_consts, self._k_state, self._turb._white.next_index
+
     def wind_w(self, t: float, p_w) -> tuple[float, float, float]:
         """Mean wind (fans, no turbulence) at ``p_w``, m/s, world. Does not advance anything."""
         return _field_at(self._consts, float(p_w[0]), float(p_w[1]), float(p_w[2]))
