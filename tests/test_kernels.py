@@ -423,3 +423,35 @@ def test_the_compiled_tick_is_compiled_again_when_what_it_calls_changed(tmp_path
     assert d.emptied == 2
     assert (tmp_path / kernels._TICK_STAMP).read_text().strip() == "abc"
     assert len(kernels._tick_sources()) == 64
+
+
+@pytest.mark.parametrize("scenario,plant", [("hover", "ideal"), ("hover", "rotors"), ("r3_weave", "rotors")])
+def test_compiled_pose_sample_is_the_reference_bit_for_bit(k, tmp_path, scenario, plant):
+    """pose_numba.pose_ned through VehicleNode._pose_fields against the
+    reference (sensors.perturb_quaternion, DifferencedVelocity, the frames of
+    mavlink_dialect.frames) over random plant states: noisy velocity (hover),
+    differenced positions (r3_weave), either plant's state tuple, attitudes
+    either side of the w >= 0 flip."""
+    from mavlink_dialect.differencing import DifferencedVelocity
+    from mavlink_dialect.transport import NullTransport
+    from vehicle_sil.node import VehicleNode
+    cfg = load_config(scenario, {"plant": plant})
+    fast, ref = (VehicleNode(cfg, NullTransport(), str(tmp_path / f"{n}.tlog")) for n in ("fast", "ref"))
+    fast._use_pose_kernel(k)
+    ref._use_pose_kernel(None)
+    assert fast._pose_k is not None and ref._pose_k is None
+    assert (ref.vel_est is not None) == (scenario == "r3_weave")
+    rng = random.Random(24)
+    n = len(fast.plant.state_tuple())
+    flips = 0
+    for i in range(3000):
+        x = tuple(rng.uniform(-5, 5) for _ in range(6)) + _unit_q(rng) + \
+            tuple(rng.uniform(-5, 5) for _ in range(n - 10))
+        fast.plant._x = ref.plant._x = x
+        got, want = fast._pose_fields(), ref._pose_fields()
+        assert got == want, i
+        flips += (x[6] + x[9]) < 0.0
+    assert 500 < flips < 2500
+    if ref.vel_est is not None:
+        assert isinstance(ref.vel_est, DifferencedVelocity)
+        assert tuple(fast._pose_dv) == ref.vel_est.p + ref.vel_est.v

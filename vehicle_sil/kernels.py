@@ -2,14 +2,16 @@
 plants and the rotor plant's mixer (``plant_numba.py``), the onboard FL law
 (``law_numba.py``), the Dryden wind force (``wind_numba.py``), and the tick
 that runs the attitude estimate, the law, the wind and the rotor plant's
-step in one call (``tick_numba.py``, for :class:`vehicle_sil.tick.FusedTick`).
+step in one call (``tick_numba.py``, for :class:`vehicle_sil.tick.FusedTick`),
+and the pose sample the radio pose path sends (``pose_numba.py``).
 
 The plants' reference is :func:`vehicle_sil.dynamics.rk4_step` over
 :func:`~vehicle_sil.dynamics.ideal_derivative` (eq. ``sys2``) and
 :func:`~vehicle_sil.dynamics.rotor_derivative`; the law's
 :func:`vehicle_sil.law.fl_step`; the wind's
 :meth:`vehicle_sil.wind.WindDisturbance.force_w`; the tick's, those calls one
-after the other as the node's loop makes them. The kernels compute the
+after the other as the node's loop makes them; the pose's, ``VehicleNode._pose_fields``.
+The kernels compute the
 same expressions in the same order, in IEEE double without fast-math (numba's
 default: no reassociation, no fused multiply-add), so each returns
 its reference's values bit for bit (``tests/test_kernels.py`` checks it over
@@ -60,7 +62,7 @@ def disabled() -> bool:
 
 def load():
     """The compiled kernels (a namespace with ``ideal_rk4``, ``rotor_rk4``, ``mix``, ``rotor_step``,
-    ``fl_step``, ``dryden_wind_force``, ``fl_rotor_tick``),
+    ``fl_step``, ``dryden_wind_force``, ``fl_rotor_tick``, ``pose_ned``),
     or ``None`` (numba missing, disabled, or failing: the reference runs)."""
     global _loaded, _kernels
     if _loaded:
@@ -111,9 +113,14 @@ def _build():
     nt.fl_rotor_tick(st, np.ones(tk.C_SIZE), np.ones((1, 12)), np.zeros((2, 6)), 1, np.zeros((2, 5)), 1,
                      np.zeros(11))
     _mark_fresh(_tick_sources())
+    # VehicleNode._use_pose_kernel: either plant's state tuple, the noise as its block, arrays
+    from vehicle_sil import pose_numba as npo
+    for n in (14, 17):
+        npo.pose_ned(x + (1.0,) * (n - 13), np.zeros((2, 9)), 1, np.zeros(6), np.ones(4))
     return types.SimpleNamespace(ideal_rk4=nb.ideal_rk4, rotor_rk4=nb.rotor_rk4, mix=nb.mix,
                                  rotor_step=nb.rotor_step, fl_step=nl.fl_step,
-                                 dryden_wind_force=nw.dryden_wind_force, fl_rotor_tick=nt.fl_rotor_tick)
+                                 dryden_wind_force=nw.dryden_wind_force, fl_rotor_tick=nt.fl_rotor_tick,
+                                 pose_ned=npo.pose_ned)
 
 
 #: what the compiled tick calls or reads (numba's cache stamps the kernel's own file only)
@@ -170,7 +177,7 @@ def main() -> int:
             ("the cache folder cannot be written" if not _cache_ready() else "numba did not load")
         print(f"vehicle_sil.kernels: the plant runs its pure-Python step ({why})")
     else:
-        print(f"vehicle_sil.kernels: compiled plant, law, wind and tick ready in {cache_dir()} "
+        print(f"vehicle_sil.kernels: compiled plant, law, wind, tick and pose ready in {cache_dir()} "
               f"({took:.1f} s)")
     return 0
 

@@ -61,6 +61,7 @@ from vehicle_sil.tick import FusedTick
 from vehicle_sil.wind import NoWind, make_disturbance
 
 _ZERO3 = (0.0, 0.0, 0.0)     # the external force of a calm run (wind.NoWind), N
+_SQRT_HALF = math.sqrt(0.5)  # the nonzero parts of q_ned_enu, as mavlink_dialect.frames takes them
 LIVENESS_PERIOD_S = 0.25     # s of wall time between checks that a silent ground's process is alive
 
 
@@ -175,6 +176,7 @@ class VehicleNode:
         self.pose_cov = self._cov21(pv, av)
         self.vel_cov = self._cov21(vv, gv)
         self._init_mocap(mocap)
+        self._pose_k = self._pose_dv = self._pose_kc = None     # the compiled pose sample (_use_pose_kernel)
 
         # the onboard stack (modes, command validity, failsafe, law): pure, vehicle_sil/onboard.py
         psi0 = cfg.trajectory.start[3]
@@ -240,6 +242,36 @@ class VehicleNode:
         v = pl.v_w
         return ((p[0] + n[0], p[1] + n[1], p[2] + n[2]), (v[0] + n[3], v[1] + n[4], v[2] + n[5]),
                 perturb_quaternion(pl.q_wb, n[6], n[7], n[8]))
+
+    def _pose_fields(self) -> tuple[tuple, tuple, tuple, tuple]:
+        """What ``ODOMETRY`` carries of one draw of the pose noise (the radio
+        pose path): position and velocity (differenced where the ground station
+        differences positions), NED; attitude, FRD to NED; the true body rates,
+        FRD. Compiled (vehicle_sil/pose_numba.py, the same bits) once
+        :meth:`_use_pose_kernel` swapped it in."""
+        k = self._pose_k
+        if k is not None:
+            noise, i = self.pose_noise.next_index()
+            return k(self.plant.state_tuple(), noise, i, self._pose_dv, self._pose_kc)
+        p_meas, v_meas, q = self._noisy_pose()
+        p_ned = frames.enu_to_ned(p_meas)
+        v_ned = frames.enu_to_ned(self.vel_est.update(p_meas) if self.vel_est is not None else v_meas)
+        return p_ned, v_ned, frames.q_enu_flu_to_ned_frd(q), frames.flu_to_frd(self.plant.omega_b)
+
+    def _use_pose_kernel(self, kernels) -> None:
+        """:meth:`_pose_fields` compiled (``kernels.pose_ned``), on the radio
+        pose path; from then on the differenced velocity's state lives in
+        ``_pose_dv`` (``p``, then ``v``), taken over from ``vel_est`` now."""
+        if kernels is None or self.mocap_line is not None:
+            return
+        ve = self.vel_est
+        if ve is None:
+            self._pose_dv = np.zeros(6)
+            self._pose_kc = np.array((0.0, 0.0, 0.0, _SQRT_HALF))
+        else:
+            self._pose_dv = np.array((*ve.p, *ve.v), dtype=np.float64)
+            self._pose_kc = np.array((1.0, 1.0 / ve.T, ve.a, _SQRT_HALF))
+        self._pose_k = kernels.pose_ned
 
     def _sample_mocap(self, t_us: int) -> None:
         """One motion-capture sample: the noisy pose to the ground on the wired
@@ -653,11 +685,7 @@ class VehicleNode:
             self._sample_mocap(t_us)
             return
         m = self.mod
-        p_meas, v_meas, q = self._noisy_pose()
-        p_ned = frames.enu_to_ned(p_meas)
-        v_ned = frames.enu_to_ned(self.vel_est.update(p_meas) if self.vel_est is not None else v_meas)
-        q_ned = frames.q_enu_flu_to_ned_frd(q)
-        w_frd = frames.flu_to_frd(self.plant.omega_b)
+        p_ned, v_ned, q_ned, w_frd = self._pose_fields()
         th = self.onboard.thrust
         # both go into the downlink; the answer is awaited for the ODOMETRY
         self._send_down_packed(self.packer.fl_vehicle_state(t_us, th.u, th.u_dot, th.u_des, self.onboard.mode))
@@ -742,6 +770,7 @@ class VehicleNode:
             # all of them in one call, in the periods that are the law alone (vehicle_sil/tick_numba.py)
             self.fused = FusedTick.make(k, self.plant, self.onboard, self.disturbance, self.onboard_noise,
                                         self.dt)
+            self._use_pose_kernel(k)                     # the pose sample (vehicle_sil/pose_numba.py)
             self.kernel_load_s = time.perf_counter() - k0
             if self.interrupted is not None and self.interrupted():
                 # an interrupt inside a C extension's init comes out as ImportError, which the
