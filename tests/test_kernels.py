@@ -406,7 +406,8 @@ def test_a_flight_alternating_fused_and_separate_ticks_is_the_reference(k):
 
 def test_the_compiled_tick_is_compiled_again_when_what_it_calls_changed(tmp_path, monkeypatch):
     """numba's cache stamps tick_numba.py only: a digest of the kernels it calls
-    is kept beside it, and a different one (or none) empties its cache first."""
+    is kept beside it (one per copy of the package), and a different one (or
+    none) empties its cache first."""
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
 
     class Dispatcher:
@@ -421,7 +422,8 @@ def test_the_compiled_tick_is_compiled_again_when_what_it_calls_changed(tmp_path
     kernels._fresh_if_stale(d, "abc")              # the same sources: kept
     kernels._fresh_if_stale(d, "abd")              # changed: emptied
     assert d.emptied == 2
-    assert (tmp_path / kernels._TICK_STAMP).read_text().strip() == "abc"
+    stamp = Path(kernels._tick_stamp())
+    assert stamp.parent == tmp_path and stamp.read_text().strip() == "abc"
     assert len(kernels._tick_sources()) == 64
 
 

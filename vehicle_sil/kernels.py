@@ -125,17 +125,26 @@ def _build():
 
 #: what the compiled tick calls or reads (numba's cache stamps the kernel's own file only)
 _TICK_DEPENDS = ("law_numba.py", "plant_numba.py", "wind_numba.py", "tick.py")
-_TICK_STAMP = "tick_numba.depends"
+_HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def _tick_stamp() -> str:
+    """Where the digest of :func:`_tick_sources` is kept: the cache folder, under
+    a name of this copy of the package (numba keeps each copy's code apart too,
+    by its path, so two checkouts sharing the cache do not take turns compiling)."""
+    import hashlib
+
+    copy = hashlib.sha256(_HERE.encode()).hexdigest()[:16]
+    return os.path.join(cache_dir(), f"tick_numba.{copy}.depends")
 
 
 def _tick_sources() -> str:
     """A digest of the sources :data:`_TICK_DEPENDS` names."""
     import hashlib
 
-    here = os.path.dirname(os.path.abspath(__file__))
     h = hashlib.sha256()
     for name in _TICK_DEPENDS:
-        with open(os.path.join(here, name), "rb") as f:
+        with open(os.path.join(_HERE, name), "rb") as f:
             h.update(f.read())
     return h.hexdigest()
 
@@ -146,7 +155,7 @@ def _fresh_if_stale(dispatcher, digest: str) -> None:
     next call compiles it afresh (``recompile`` with nothing compiled yet
     empties its cache)."""
     try:
-        with open(os.path.join(cache_dir(), _TICK_STAMP)) as f:
+        with open(_tick_stamp()) as f:
             kept = f.read().strip()
     except OSError:
         kept = None
@@ -156,11 +165,12 @@ def _fresh_if_stale(dispatcher, digest: str) -> None:
 
 def _mark_fresh(digest: str) -> None:
     """Keep ``digest`` beside the compiled tick, which is now compiled from those sources."""
-    path = os.path.join(cache_dir(), _TICK_STAMP)
+    path = _tick_stamp()
+    tmp = f"{path}.{os.getpid()}.tmp"         # processes starting together each write their own
     try:
-        with open(path + ".tmp", "w") as f:
+        with open(tmp, "w") as f:
             f.write(digest + "\n")
-        os.replace(path + ".tmp", path)
+        os.replace(tmp, path)
     except OSError:
         pass
 
