@@ -532,21 +532,26 @@ class Onboard:
             # landing on the floor: the vertical command blended into the one holding idle thrust
             w = self.blend
             s_ff = (s_ff[0], s_ff[1], (1.0 - w) * s_ff[2] + w * P.k3 * (life.u_idle - P.gravity))
-        self._count_guards(R_est[8])
         fl_k = self._fl_k
         if fl_k is None:
-            u_cmd, alpha_b, self.thrust = fl_step(self.thrust, omega_b, R_est, s_ff, yaw_ref, P, u_sat)
-            return u_cmd, alpha_b
-        th = self.thrust
-        u_cmd, alpha_b, th = fl_k(th[0], th[1], th[2], omega_b, R_est, s_ff, yaw_ref, self._fl_consts,
-                                  0.0 if u_sat is None else u_sat, u_sat is not None)
-        self.thrust = _as_thrust(ThrustState, th)
+            u_cmd, alpha_b, th = fl_step(self.thrust, omega_b, R_est, s_ff, yaw_ref, P, u_sat)
+        else:
+            th = self.thrust
+            u_cmd, alpha_b, th = fl_k(th[0], th[1], th[2], omega_b, R_est, s_ff, yaw_ref, self._fl_consts,
+                                      0.0 if u_sat is None else u_sat, u_sat is not None)
+        self.took_law(th, R_est[8])
         return u_cmd, alpha_b
 
-    def _count_guards(self, r22: float) -> None:
-        """The law's guards this period, counted with its own tests (fl_step:
-        ``r22 >= cos_tilt_max`` of the attitude estimate, ``u > u_min`` of the
-        thrust state it starts from, :attr:`thrust`)."""
+    def took_law(self, thrust: tuple, r22: float) -> None:
+        """The end of a period in which the law ran (:meth:`control`'s, or
+        the compiled tick's when :meth:`law_plain`, vehicle_sil/tick_numba.py):
+        the failsafe's memory dropped outside the failsafe, the law's guards
+        counted with its own tests (fl_step: ``r22 >= cos_tilt_max`` of the
+        attitude estimate it used, ``u > u_min`` of the thrust state it
+        started from, :attr:`thrust` until now), and ``thrust`` (its next
+        ``(u, u_dot, u_des)``) the state."""
+        if self.mode != FAILSAFE:
+            self.fs_entry = None
         P = self.P
         if r22 >= P.cos_tilt_max:
             if self._tilt_on:
@@ -564,27 +569,19 @@ class Onboard:
             if not self._low_on:
                 self._low_on = True
                 self.low_thrust_entries += 1
+        self.thrust = _as_thrust(ThrustState, thrust)
 
     def law_plain(self, t_us: int) -> bool:
         """Whether :meth:`control` at ``t_us`` is the law alone: feedback
         linearization without the life cycle, in ``HOLD``, or in ``FLY`` with
-        commands not expired (no mode change), so that :meth:`took_law` after
-        the compiled tick (vehicle_sil/tick_numba.py) stands for it."""
+        commands not expired (no mode change), so that the compiled tick
+        (vehicle_sil/tick_numba.py) and :meth:`took_law` stand for it."""
         if self.cascaded or self.life is not None:
             return False
         mode = self.mode
         if mode == FLY:
             return not self.gate.expired(t_us)
         return mode == HOLD
-
-    def took_law(self, thrust: tuple, r22: float) -> None:
-        """The stack as :meth:`control` leaves it when :meth:`law_plain`,
-        after the compiled tick ran the law on :attr:`s_ff_w` and
-        :attr:`yaw_ref`: its guards counted (``r22`` of the attitude estimate
-        it used), and ``thrust`` (its next ``(u, u_dot, u_des)``) the state."""
-        self.fs_entry = None
-        self._count_guards(r22)
-        self.thrust = _as_thrust(ThrustState, thrust)
 
     def _life(self, t_us: int, omega_b: Vec3, imu) -> tuple[float, Vec3] | None:
         """The life cycle's part of a period: the floor's contact read from

@@ -41,13 +41,15 @@ class FusedTick:
     """Steps 4 and 5 of the node's loop (module docstring) for one flight's
     plant, onboard stack, wind and onboard noise."""
 
-    __slots__ = ("_kern", "_plant", "_onboard", "_noise_next", "_white_next", "_fans", "_wst", "_st", "_cst",
-                 "_x_of", "_th_of", "_s_ff_of", "_yaw_of")
+    __slots__ = ("_kern", "_plant", "_onboard", "_took_law", "_took_step", "_noise_next", "_white_next",
+                 "_fans", "_wst", "_st", "_cst", "_x_of", "_th_of", "_s_ff_of", "_yaw_of")
 
     def __init__(self, kern, plant, onboard, wind_parts, noise, dt: float) -> None:
         self._kern = kern
         self._plant = plant
         self._onboard = onboard
+        self._took_law = onboard.took_law
+        self._took_step = plant.took_step
         self._noise_next = noise.next_index
         cst = np.zeros(C_SIZE)
         cst[C_LP:C_LP + 13] = law_consts(onboard.P)
@@ -119,8 +121,8 @@ class FusedTick:
         white, j = (_NO_WHITE, 0) if wn is None else wn()
         u_cmd, th_n, r22, f, y, f_rot, w_cmd, sat, achieved_u, u = self._kern(
             st, self._cst, self._fans, noise, i, white, j, self._wst)
-        ob.took_law(th_n, r22)
+        self._took_law(th_n, r22)
         self._th_of = ob.thrust
-        pl.took_step(x, y, f, f_rot, w_cmd, sat, achieved_u, u)
+        self._took_step(x, y, f, f_rot, w_cmd, sat, achieved_u, u)
         self._x_of = y
         return u_cmd
