@@ -57,9 +57,11 @@ from vehicle_sil.onboard import (ACCEPTED, FAILSAFE, MODE_NAMES, ON_FLOOR, STALE
                                   Onboard, is_armed, life_params)
 from vehicle_sil.mocap import MocapSchedule, mocap_odometry_fields
 from vehicle_sil.sensors import DifferencedVelocity, NoiseBlock, perturb_quaternion, perturb_rotation
+from vehicle_sil.tick import FusedTick
 from vehicle_sil.wind import NoWind, make_disturbance
 
 _ZERO3 = (0.0, 0.0, 0.0)     # the external force of a calm run (wind.NoWind), N
+_SQRT_HALF = math.sqrt(0.5)  # the nonzero parts of q_ned_enu, as mavlink_dialect.frames takes them
 LIVENESS_PERIOD_S = 0.25     # s of wall time between checks that a silent ground's process is alive
 
 
@@ -177,6 +179,7 @@ class VehicleNode:
         self.pose_cov = self._cov21(pv, av)
         self.vel_cov = self._cov21(vv, gv)
         self._init_mocap(mocap)
+        self._pose_k = self._pose_dv = self._pose_kc = None     # the compiled pose sample (_use_pose_kernel)
 
         # the onboard stack (modes, command validity, failsafe, law): pure, vehicle_sil/onboard.py
         psi0 = cfg.trajectory.start[3]
@@ -190,6 +193,7 @@ class VehicleNode:
             life=life_params(cfg))
         self.f_e = (0.0, 0.0, 0.0)
         self.u_sat = None
+        self.fused = None       # steps 4 and 5 in one compiled call where plain (vehicle_sil/tick.py)
 
         # lockstep bookkeeping
         self.awaiting: list[list] = []   # [pose_time_us, deadline_us, answered]
@@ -241,6 +245,36 @@ class VehicleNode:
         v = pl.v_w
         return ((p[0] + n[0], p[1] + n[1], p[2] + n[2]), (v[0] + n[3], v[1] + n[4], v[2] + n[5]),
                 perturb_quaternion(pl.q_wb, n[6], n[7], n[8]))
+
+    def _pose_fields(self) -> tuple[tuple, tuple, tuple, tuple]:
+        """What ``ODOMETRY`` carries of one draw of the pose noise (the radio
+        pose path): position and velocity (differenced where the ground station
+        differences positions), NED; attitude, FRD to NED; the true body rates,
+        FRD. Compiled (vehicle_sil/pose_numba.py, the same bits) once
+        :meth:`_use_pose_kernel` swapped it in."""
+        k = self._pose_k
+        if k is not None:
+            noise, i = self.pose_noise.next_index()
+            return k(self.plant.state_tuple(), noise, i, self._pose_dv, self._pose_kc)
+        p_meas, v_meas, q = self._noisy_pose()
+        p_ned = frames.enu_to_ned(p_meas)
+        v_ned = frames.enu_to_ned(self.vel_est.update(p_meas) if self.vel_est is not None else v_meas)
+        return p_ned, v_ned, frames.q_enu_flu_to_ned_frd(q), frames.flu_to_frd(self.plant.omega_b)
+
+    def _use_pose_kernel(self, kernels) -> None:
+        """:meth:`_pose_fields` compiled (``kernels.pose_ned``), on the radio
+        pose path; from then on the differenced velocity's state lives in
+        ``_pose_dv`` (``p``, then ``v``), taken over from ``vel_est`` now."""
+        if kernels is None or self.mocap_line is not None:
+            return
+        ve = self.vel_est
+        if ve is None:
+            self._pose_dv = np.zeros(6)
+            self._pose_kc = np.array((0.0, 0.0, 0.0, _SQRT_HALF))
+        else:
+            self._pose_dv = np.array((*ve.p, *ve.v), dtype=np.float64)
+            self._pose_kc = np.array((1.0, 1.0 / ve.T, ve.a, _SQRT_HALF))
+        self._pose_k = kernels.pose_ned
 
     def _sample_mocap(self, t_us: int) -> None:
         """One motion-capture sample: the noisy pose to the ground on the wired
@@ -655,11 +689,7 @@ class VehicleNode:
             self._sample_mocap(t_us)
             return
         m = self.mod
-        p_meas, v_meas, q = self._noisy_pose()
-        p_ned = frames.enu_to_ned(p_meas)
-        v_ned = frames.enu_to_ned(self.vel_est.update(p_meas) if self.vel_est is not None else v_meas)
-        q_ned = frames.q_enu_flu_to_ned_frd(q)
-        w_frd = frames.flu_to_frd(self.plant.omega_b)
+        p_ned, v_ned, q_ned, w_frd = self._pose_fields()
         th = self.onboard.thrust
         # both go into the downlink; the answer is awaited for the ODOMETRY
         self._send_down_packed(self.packer.fl_vehicle_state(t_us, th.u, th.u_dot, th.u_des, self.onboard.mode))
@@ -742,6 +772,10 @@ class VehicleNode:
             self.onboard.use_kernels(k)                  # the law, compiled alike (vehicle_sil/law_numba.py)
             if hasattr(self.disturbance, "use_kernels"):   # the wind's force (vehicle_sil/wind_numba.py)
                 self.disturbance.use_kernels(k)
+            # all of them in one call, in the periods that are the law alone (vehicle_sil/tick_numba.py)
+            self.fused = FusedTick.make(k, self.plant, self.onboard, self.disturbance, self.onboard_noise,
+                                        self.dt)
+            self._use_pose_kernel(k)                     # the pose sample (vehicle_sil/pose_numba.py)
             self.kernel_load_s = time.perf_counter() - k0
             if self.interrupted is not None and self.interrupted():
                 # an interrupt inside a C extension's init comes out as ImportError, which the
@@ -837,6 +871,8 @@ class VehicleNode:
         u_sat = self.u_sat      # the thrust the actuators achieved last period if they saturated
         sat_on = False          # the mixer saturated last period
         self.down_early_end = self._early_downlink_end()
+        fused = self.fused
+        plain = onboard.law_plain
         for k in range(n_ticks + 1):
             t_us = k * tick
             self.t_us = t_us
@@ -896,17 +932,27 @@ class VehicleNode:
             if gcs_sock is not None and k % gcs_div == 0:
                 self._gcs_out(t_us)
                 self._drain_gcs()
-            # ---- 4. sense and control
-            nb = noise.next()
-            R_true = plant.R_wb
-            R_est = perturb_rotation(R_true, nb[3], nb[4], nb[5])
-            w = plant.omega_b
-            omega_b = (w[0] + nb[0], w[1] + nb[1], w[2] + nb[2])
-            q_est = perturb_quaternion(plant.q_wb, nb[3], nb[4], nb[5]) if cascaded else None
-            mode = onboard.mode
-            u_cmd, alpha_b = control(t_us, R_est, omega_b, q_est, plant, u_sat)
-            if onboard.mode != mode:
-                self._announce_mode()
+            if fused is not None and plain(t_us):
+                # ---- 4 and 5 in one compiled call: the law alone this period (no mode change)
+                log(t_us, pack_truth(t_us, plant.state_tuple(), plant.u))
+                u_cmd = fused.run()     # the saturated thrust of last period is the plant's, as u_sat is
+            else:
+                # ---- 4. sense and control
+                nb = noise.next()
+                R_true = plant.R_wb
+                R_est = perturb_rotation(R_true, nb[3], nb[4], nb[5])
+                w = plant.omega_b
+                omega_b = (w[0] + nb[0], w[1] + nb[1], w[2] + nb[2])
+                q_est = perturb_quaternion(plant.q_wb, nb[3], nb[4], nb[5]) if cascaded else None
+                mode = onboard.mode
+                u_cmd, alpha_b = control(t_us, R_est, omega_b, q_est, plant, u_sat)
+                if onboard.mode != mode:
+                    self._announce_mode()
+                # ---- 5. truth and plant
+                x = plant.state_tuple()
+                log(t_us, pack_truth(t_us, x, plant.u))
+                f_ext = _ZERO3 if calm else disturbance.force_w(t_us * 1e-6, x[0:3], x[3:6], R_true)
+                plant.step(dt, u_cmd, alpha_b, f_ext)
             if 0.0 < u_cmd < u_max or onboard.mode in ON_FLOOR:     # stopped or spooling: not the law's limit
                 thr_on = False
             else:
@@ -914,11 +960,6 @@ class VehicleNode:
                 if not thr_on:
                     thr_on = True
                     c.thrust_limit_entries += 1
-            # ---- 5. truth and plant
-            x = plant.state_tuple()
-            log(t_us, pack_truth(t_us, x, plant.u))
-            f_ext = _ZERO3 if calm else disturbance.force_w(t_us * 1e-6, x[0:3], x[3:6], R_true)
-            plant.step(dt, u_cmd, alpha_b, f_ext)
             if plant.saturated:
                 u_sat = plant.achieved_u
                 c.mixer_sat_ticks += 1
