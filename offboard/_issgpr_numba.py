@@ -239,7 +239,27 @@ def chain_pv(Omega, scale, W, xi, xi_dot0, xi_ddot0, cs, out):
         out[2, j] *= scale
 
 
-KERNELS = ("update_one", "predict_one", "chain_pv")
+def train_chain_pv(Omega, scale, x, train, R, b, W, work, cs, out):
+    """One pose of the ground's learner in one call (``ISSGPR.train_chain_pv``):
+    if ``train``, :func:`update_one` on the pair ``(x[0:d], x[d:d+3])``; then
+    :func:`chain_pv` at ``xi = x[d+3:2d+3]`` with ``xi_dot0 = x[2d+3:3d+3]``,
+    ``xi_ddot0 = x[3d+3:4d+3]`` (completed in place), into ``out`` (3, 3).
+    The same two kernels in the same order as two calls: the same numbers.
+    Returns whether the pair was folded in (False without ``train``)."""
+    d = Omega.shape[1]
+    ok = False
+    if train:
+        ok = _update_one(Omega, scale, x[0:d], x[d:d + 3], R, b, W, work)
+    _chain_pv(Omega, scale, W, x[d + 3:2 * d + 3], x[2 * d + 3:3 * d + 3], x[3 * d + 3:4 * d + 3], cs, out)
+    return ok
+
+
+# what train_chain_pv calls: the plain functions above, until build() puts their compiled
+# dispatchers here (numba compiles a call to a global dispatcher into the caller)
+_update_one = update_one
+_chain_pv = chain_pv
+
+KERNELS = ("update_one", "predict_one", "chain_pv", "train_chain_pv")
 
 
 def build(cache: bool):
@@ -250,7 +270,11 @@ def build(cache: bool):
     from numba import njit
 
     g = globals()
-    k = {name: njit(cache=cache)(g[name]) for name in KERNELS}
+    k = {}
+    for name in KERNELS:
+        k[name] = njit(cache=cache)(g[name])
+        if name in ("update_one", "chain_pv"):
+            g["_" + name] = k[name]          # train_chain_pv's callees, compiled (above)
     n, d, m = 2, 6, 3
     Omega, R = np.ones((n, d)), np.eye(2 * n)
     b, W = np.zeros((2 * n, m)), np.zeros((2 * n, m))
@@ -258,4 +282,6 @@ def build(cache: bool):
     k["update_one"](Omega, 1.0, x, y, R, b, W, np.empty((6, max(2 * n, m))))
     k["predict_one"](Omega, 1.0, W, x, x, x, 2, np.empty((3, m)))
     k["chain_pv"](Omega, 1.0, W, x, x.copy(), x.copy(), np.empty((3, n)), np.empty((3, 3)))
+    k["train_chain_pv"](Omega, 1.0, np.zeros(4 * d + 3), True, R, b, W, np.empty((6, max(2 * n, m))),
+                        np.empty((3, n)), np.empty((3, 3)))
     return k

@@ -153,6 +153,7 @@ class LearnedDisturbance:
         self._g = (0.0, 0.0, -float(gravity))
         self.dynamics = dynamics
         self.hist: deque = deque()
+        self._no_pair = [0.0] * (d + 3)      # train_chain_pv's (mid, y) on a pose that completes no pair
         self.trained = 0
         self.out = (_Z3, _Z3, _Z3)
         self.last_y = None          # the last training target (the measured disturbance), for logs
@@ -176,8 +177,20 @@ class LearnedDisturbance:
         # the attitude's rows and the pose's floats made once, for both halves
         rows = _rot_rows(q_wb)
         p, v = np.asarray(p_w, float).tolist(), np.asarray(v_w, float).tolist()
-        self._train(t, p, v, rows, u, fresh)
-        self._predict_at(p, v, rows, u, u_dot, omega_b, psi_ddot)
+        pair = self._pair(t, p, v, rows, u, fresh)
+        xi, xd0, xdd0 = self._inputs(p, v, rows, u, u_dot, omega_b, psi_ddot)
+        if xd0 is None:
+            self._fold(pair)
+            self.out = (self.model.predict(np.array(xi))[0], _Z3, _Z3)
+            return
+        # both halves in one call (ISSGPR.train_chain_pv: update, then chain_pv, as two calls would)
+        x = np.array((pair[0] + pair[1] if pair is not None else self._no_pair) + xi + xd0 + xdd0)
+        ok, f, f_dot, f_ddot = self.model.train_chain_pv(x, pair is not None)
+        if ok:
+            self.trained += 1
+            d = len(xi)
+            self.last_y = x[d:d + 3]
+        self.out = (f, f_dot, f_ddot)
 
     def train(self, t, p_w, v_w, q_wb, u, fresh=True) -> None:
         """Append this pose (with its thrust ``u``) to the history and train on
@@ -195,10 +208,24 @@ class LearnedDisturbance:
     def _train(self, t, p, v, rows, u, fresh) -> None:
         """:meth:`train` on the pose's position and velocity as lists of floats and
         its attitude as :func:`_rot_rows`."""
+        self._fold(self._pair(t, p, v, rows, u, fresh))
+
+    def _fold(self, pair) -> None:
+        """Fold in the training pair ``(mid, y)`` of :meth:`_pair` (None: none)."""
+        if pair is None:
+            return
+        y = np.array(pair[1])
+        if self.model.update(np.array(pair[0]), y):
+            self.trained += 1
+            self.last_y = y
+
+    def _pair(self, t, p, v, rows, u, fresh) -> tuple[list, list] | None:
+        """The history's step for this pose (as :meth:`_train` takes it), and the
+        training pair it completes, ``(mid, y)`` as lists of floats, if any."""
         if not fresh or u is None:
             self.hist.clear()
         if u is None:
-            return
+            return None
         psi = float(np.arctan2(rows[1][0], rows[0][0])) if self.yaw else 0.0     # only pv_yaw uses it
         g0, g1, g2 = self._g
         acc = (u * rows[0][2] + g0, u * rows[1][2] + g1, u * rows[2][2] + g2)     # u z + g
@@ -217,16 +244,14 @@ class LearnedDisturbance:
                 a0, a1, a2 = hist[i][3]
                 m0, m1, m2 = m0 + a0, m1 + a1, m2 + a2
             dt = t - t0
-            y = np.array([(v[0] - v0[0]) / dt - m0 / n, (v[1] - v0[1]) / dt - m1 / n,
-                          (v[2] - v0[2]) / dt - m2 / n])
+            y = [(v[0] - v0[0]) / dt - m0 / n, (v[1] - v0[1]) / dt - m1 / n, (v[2] - v0[2]) / dt - m2 / n]
             mid = [0.5 * (p0[0] + p[0]), 0.5 * (p0[1] + p[1]), 0.5 * (p0[2] + p[2]),
                    0.5 * (v0[0] + v[0]), 0.5 * (v0[1] + v[1]), 0.5 * (v0[2] + v[2])]
             if self.yaw:                 # features_pv_yaw at the midpoint, the mean heading
                 psi_m = float(np.arctan2(np.sin(psi0) + np.sin(psi), np.cos(psi0) + np.cos(psi)))
                 mid += [math.sin(psi_m), math.cos(psi_m)]
-            if self.model.update(np.array(mid), y):
-                self.trained += 1
-                self.last_y = y
+            return mid, y
+        return None
 
     def predict_at(self, t, p_w, v_w, q_wb, u, u_dot, omega_b=None, psi_ddot=0.0) -> None:
         """``f_e`` and its derivatives at this pose, with thrust ``u`` and its
@@ -241,15 +266,24 @@ class LearnedDisturbance:
 
     def _predict_at(self, p, v, rows, u, u_dot, omega_b, psi_ddot) -> None:
         """:meth:`predict_at` on lists of floats and :func:`_rot_rows` (as :meth:`_train`)."""
+        xi, xd0, xdd0 = self._inputs(p, v, rows, u, u_dot, omega_b, psi_ddot)
+        if xd0 is None:
+            self.out = (self.model.predict(np.array(xi))[0], _Z3, _Z3)
+        else:
+            self.out = self.model.chain_pv(np.array(xi), np.array(xd0), np.array(xdd0), in_place=True)
+
+    def _inputs(self, p, v, rows, u, u_dot, omega_b, psi_ddot) -> tuple[list, list | None, list | None]:
+        """The model's input ``xi`` at this pose and what its derivatives hold
+        apart from ``f``, ``f_dot``: ``xi_dot0``, ``xi_ddot0`` of :meth:`predict_at`
+        (None, None: the derivatives are sent as zero), as lists of floats."""
         if self.yaw:
             psi = float(np.arctan2(rows[1][0], rows[0][0]))
             sp, cp = math.sin(psi), math.cos(psi)
-            xi = np.array(p + v + [sp, cp])                         # features_pv_yaw
+            xi = p + v + [sp, cp]                                   # features_pv_yaw
         else:
-            xi = np.array(p + v)                                    # features_pv
+            xi = p + v                                              # features_pv
         if not self.dynamics or u is None:
-            self.out = (self.model.predict(xi)[0], _Z3, _Z3)
-            return
+            return xi, None, None
         (r00, r01, z0), (r10, r11, z1), (r20, r21, z2) = rows
         # one flat array reshaped (half the cost of numpy's nested conversion); R.dot is R @ (the
         # same BLAS gemv) without matmul's dispatch
@@ -262,11 +296,9 @@ class LearnedDisturbance:
         j0 = [ud * z0 + u * zd[0], ud * z1 + u * zd[1], ud * z2 + u * zd[2]]  # eq. jerk without f_e_dot
         if self.yaw:                     # feature_rates_pv_yaw's chain rule for (sin psi, cos psi)
             pd = heading_rate(R, omega_b)
-            xd0 = np.array(v + a0 + [cp * pd, -sp * pd])
-            xdd0 = np.array(a0 + j0 + [-sp * pd ** 2 + cp * psi_ddot, -cp * pd ** 2 - sp * psi_ddot])
-        else:
-            xd0, xdd0 = np.array(v + a0), np.array(a0 + j0)
-        self.out = self.model.chain_pv(xi, xd0, xdd0, in_place=True)     # both made here
+            return (xi, v + a0 + [cp * pd, -sp * pd],
+                    a0 + j0 + [-sp * pd ** 2 + cp * psi_ddot, -cp * pd ** 2 - sp * psi_ddot])
+        return xi, v + a0, a0 + j0
 
     def predict(self):
         return self.out

@@ -72,7 +72,9 @@ Compiled kernels
 ----------------
 With numba installed, one sample's update, ``predict`` at one input and
 :meth:`ISSGPR.chain_pv` run as compiled loops (offboard/_issgpr_numba.py: the
-same formulas, one pass over the triangle of ``R`` for the update). The numpy
+same formulas, one pass over the triangle of ``R`` for the update), and
+:meth:`ISSGPR.train_chain_pv`, the ground's pose (an update, then ``chain_pv``),
+as one compiled call of the two. The numpy
 code below is the reference and the fallback: it runs when numba is missing or
 fails to load, with ``QUADFL_NO_NUMBA=1`` in the environment, or with
 ``offboard.issgpr.USE_NUMBA = False``. The two differ only in the order of the
@@ -575,6 +577,47 @@ class ISSGPR:
         xdd[0:3] += f
         xdd[3:6] += f_dot
         return f, f_dot, jet.accel(xdd)
+
+    def train_chain_pv(self, x: np.ndarray, train: bool) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray]:
+        """The ground's learner for one pose, in one compiled call when the
+        kernels are loaded: ``update(x[0:d], x[d:d+3])`` if ``train`` (the pair
+        this pose completes), then ``chain_pv(x[d+3:2d+3], x[2d+3:3d+3],
+        x[3d+3:4d+3], in_place=True)`` (``f`` and its derivatives at the pose,
+        eqs. ``eq:modd1``, ``eq:modd2``). The same steps in the same order as
+        the two calls, so the same numbers; the numpy reference makes exactly
+        those two calls.
+
+        Parameters
+        ----------
+        x : ndarray, float64, shape (4 d + 3,)
+            ``(mid, y, xi, xi_dot0, xi_ddot0)`` laid end to end (``mid``, ``y``
+            ignored without ``train``); its last two parts are completed in
+            place (``chain_pv``'s ``in_place``).
+        train : bool
+
+        Returns
+        -------
+        accepted, f, f_dot, f_ddot
+            ``accepted``: whether the pair was folded in (False without
+            ``train``, or for a non-finite pair, counted in ``n_rejected_``).
+        """
+        d = self.n_inputs
+        if self.n_outputs != 3 or d < 6 or x.shape != (4 * d + 3,) or x.dtype != np.float64:
+            raise ValueError(f"train_chain_pv needs 3 outputs, d >= 6 and x float64 of shape (4 d + 3,); "
+                             f"this model has {self.n_outputs} outputs, d = {d}; x {x.dtype} {x.shape}")
+        k = _kernels()
+        if k is None:
+            ok = self._update_one(x[:d], x[d:d + 3]) if train else False
+            return (ok, *self.chain_pv(x[d + 3:2 * d + 3], x[2 * d + 3:3 * d + 3], x[3 * d + 3:], in_place=True))
+        out = np.empty((3, 3))
+        ok = k["train_chain_pv"](self.Omega_, self._scale, x, train, self.R_, self.b_, self.W_, self._kwork,
+                                 self._kcs, out)
+        if train:
+            if ok:
+                self.n_samples_ += 1
+            else:
+                self.n_rejected_ += 1
+        return ok, out[0], out[1], out[2]
 
     def jacobian(self, xi) -> np.ndarray:
         """``d f / d xi`` (eq. ``eq:modd1``, times ``sigma_f``).

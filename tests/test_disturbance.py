@@ -454,3 +454,41 @@ def test_the_chain_rule_check_has_teeth():
     st = flown_state(ld, motion, 5.0, g)
     f, f_dot, f_ddot = module_output(ld, st)
     assert np.abs(f).max() > 0 and not f_dot.any() and not f_ddot.any()
+
+
+@pytest.mark.parametrize("scenario", ["r3_weave", "r3_yaw"])
+@pytest.mark.parametrize("compiled", [True, False])
+def test_observe_is_train_then_predict_at_bit_for_bit(scenario, compiled, monkeypatch):
+    """``observe`` hands the pair and the prediction to the model in one call
+    (``ISSGPR.train_chain_pv``); ``train`` then ``predict_at`` make them as two
+    (``update``, ``chain_pv``): the same numbers and the same model, pose by
+    pose, over poses with gaps, an unknown thrust and a non-finite velocity."""
+    from offboard import issgpr
+    monkeypatch.setattr(issgpr, "USE_NUMBA", None if compiled else False)
+    monkeypatch.setattr(issgpr, "_ENV_NO_NUMBA", False)
+    cfg = load_config(scenario)
+    a, b = (LearnedDisturbance(cfg.learner, cfg.control.gravity) for _ in range(2))
+    rng = np.random.default_rng(4)
+    p, v = np.zeros(3), np.zeros(3)
+    for k in range(400):
+        t = 0.01 * k
+        v = v + rng.normal(0, 0.05, 3)
+        p = p + 0.01 * v
+        q = rng.normal(0, 1, 4)
+        q /= np.linalg.norm(q)
+        omega = rng.normal(0, 1, 3)
+        u = None if k in (30, 31) else 9.8 + rng.normal(0, 0.5)
+        u_dot = None if u is None else rng.normal(0, 2)
+        fresh = k % 97 != 0
+        vk = np.array([np.nan, 0.0, 0.0]) if k == 200 else v
+        a.observe(t, p, vk, q, u, u_dot, fresh, omega_b=omega, psi_ddot=0.3)
+        b.train(t, p, vk, q, u, fresh)
+        b.predict_at(t, p, vk, q, u, u_dot, omega_b=omega, psi_ddot=0.3)
+        for x, y in zip(a.predict(), b.predict()):
+            assert np.asarray(x).tobytes() == np.asarray(y).tobytes(), k
+        assert (a.trained, a.model.n_samples_, a.model.n_rejected_) == (b.trained, b.model.n_samples_,
+                                                                       b.model.n_rejected_)
+    for key in ("R_", "b_", "W_"):
+        assert getattr(a.model, key).tobytes() == getattr(b.model, key).tobytes()
+    assert a.last_y.tobytes() == b.last_y.tobytes()
+    assert a.trained > 300 and a.model.n_rejected_ > 0

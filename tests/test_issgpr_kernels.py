@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from offboard import issgpr
+from offboard import _issgpr_numba, issgpr
 from offboard.issgpr import ISSGPR
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -170,6 +170,40 @@ def test_chain_pv_in_place_gives_the_same_numbers_and_completes_its_inputs(use, 
         np.testing.assert_array_equal(xdd, np.concatenate((xdd0[:3] + f, xdd0[3:6] + fd, xdd0[6:])))
 
 @pytest.mark.parametrize("compiled", [True, False])
+def test_train_chain_pv_is_update_then_chain_pv_bit_for_bit(use, compiled):
+    """``train_chain_pv(x, train)`` (the ground's pose in one call; with the
+    kernels one compiled call of the two kernels): the model's state, its
+    counts, ``f``, ``f_dot``, ``f_ddot`` and the completed inputs are bit for
+    bit those of ``update(mid, y)`` (if ``train``) then ``chain_pv(...,
+    in_place=True)``, also for a pose that completes no pair and a non-finite pair."""
+    use(compiled)
+    rng = np.random.default_rng(12)
+    for d in (6, 8):
+        a, b = (ISSGPR(n_features=30, length_scales=(1.0,) * d, seed=5) for _ in range(2))
+        for k in range(300):
+            x = rng.uniform(-1, 1, 4 * d + 3)
+            train = k % 7 != 3
+            if k % 50 == 49:
+                x[1] = np.nan                   # a non-finite pair: rejected, the prediction still made
+            want_x = x.copy()
+            ok_b = b.update(want_x[:d], want_x[d:d + 3]) if train else False
+            want = b.chain_pv(want_x[d + 3:2 * d + 3], want_x[2 * d + 3:3 * d + 3], want_x[3 * d + 3:], in_place=True)
+            ok, *got = a.train_chain_pv(x, train)
+            assert ok == ok_b == (train and k % 50 != 49)
+            for u, v in zip(got, want):
+                assert u.tobytes() == v.tobytes()
+            assert x.tobytes() == want_x.tobytes()
+        for key in ("R_", "b_", "W_"):
+            assert getattr(a, key).tobytes() == getattr(b, key).tobytes()
+        assert (a.n_samples_, a.n_rejected_) == (b.n_samples_, b.n_rejected_)
+        assert a.n_rejected_ > 0
+    with pytest.raises(ValueError, match="train_chain_pv needs"):
+        ISSGPR().train_chain_pv(np.zeros(26), True)
+    with pytest.raises(ValueError, match="train_chain_pv needs"):
+        ISSGPR().train_chain_pv(np.zeros(27, dtype=np.float32), True)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
 def test_chain_pv_is_the_jet_chained_through_acceleration_and_jerk(use, compiled):
     """``chain_pv(xi, xd0, xdd0)``: f at xi; xi_dot = xd0 + (0, f); xi_ddot =
     xdd0 + (f, f_dot) (the ground's eqs. acc and jerk) -- with the numpy path
@@ -267,7 +301,7 @@ def test_the_cache_serves_a_second_start(tmp_path):
     assert first["cache_dir"] == str(tmp_path)
     assert any(p.suffix == ".nbi" for p in tmp_path.rglob("*"))
     second = _run(_PROBE.format(pre=""), NUMBA_CACHE_DIR=str(tmp_path), QUADFL_NO_NUMBA=None)
-    assert second["from_cache"] == 3 and second["w"] == first["w"]
+    assert second["from_cache"] == len(_issgpr_numba.KERNELS) == 4 and second["w"] == first["w"]
 
 
 @needs_numba
