@@ -246,25 +246,27 @@ class Weave:
         s, s1, s2, s3, s4 = _ramp(t, self.at, self.ramp)
         w0, w1, w2 = self._w
         ph = np.array((w0 * s, w1 * s, w2 * s))          # FREQ * s, without numpy's scalar handling
-        sn = np.sin(ph).tolist()
-        cs = np.cos(ph).tolist()
-        c = self._c
+        n0, n1, n2 = np.sin(ph).tolist()
+        c0, c1, c2 = np.cos(ph).tolist()
         s1_2, s1_3, s1_4 = s1 ** 2, s1 ** 3, s1 ** 4
         e4 = 3 * s2 ** 2 + 4 * s1 * s3             # the same in every axis
-        p, v, a, j, q = [], [], [], [], []
-        k1, k2, k3, k4 = self._k
-        for i in range(3):
-            si, ci = sn[i], cs[i]
-            d1 = k1[i] * ci                        # d/dtau
-            d2 = k2[i] * si
-            d3 = k3[i] * ci
-            d4 = k4[i] * si
-            p.append(c[i] + self._A[i] * si)
-            v.append(d1 * s1)
-            a.append(d2 * s1_2 + d1 * s2)
-            j.append(d3 * s1_3 + 3 * d2 * s1 * s2 + d1 * s3)
-            q.append(d4 * s1_4 + 6 * d3 * s1_2 * s2 + d2 * e4 + d1 * s4)
-        return Reference(np.array(p), np.array(v), np.array(a), np.array(j), np.array(q), self.psi, 0.0, 0.0)
+        (k10, k11, k12), (k20, k21, k22), (k30, k31, k32), (k40, k41, k42) = self._k
+        # d/dtau, d2/dtau2, d3/dtau3, d4/dtau4 of each axis (A w cos, -A w^2 sin, -A w^3 cos, A w^4 sin)
+        dx1, dy1, dz1 = k10 * c0, k11 * c1, k12 * c2
+        dx2, dy2, dz2 = k20 * n0, k21 * n1, k22 * n2
+        dx3, dy3, dz3 = k30 * c0, k31 * c1, k32 * c2
+        dx4, dy4, dz4 = k40 * n0, k41 * n1, k42 * n2
+        (cx, cy, cz), (ax, ay, az) = self._c, self._A
+        return Reference(
+            np.array((cx + ax * n0, cy + ay * n1, cz + az * n2)),
+            np.array((dx1 * s1, dy1 * s1, dz1 * s1)),
+            np.array((dx2 * s1_2 + dx1 * s2, dy2 * s1_2 + dy1 * s2, dz2 * s1_2 + dz1 * s2)),
+            np.array((dx3 * s1_3 + 3 * dx2 * s1 * s2 + dx1 * s3, dy3 * s1_3 + 3 * dy2 * s1 * s2 + dy1 * s3,
+                      dz3 * s1_3 + 3 * dz2 * s1 * s2 + dz1 * s3)),
+            np.array((dx4 * s1_4 + 6 * dx3 * s1_2 * s2 + dx2 * e4 + dx1 * s4,
+                      dy4 * s1_4 + 6 * dy3 * s1_2 * s2 + dy2 * e4 + dy1 * s4,
+                      dz4 * s1_4 + 6 * dz3 * s1_2 * s2 + dz2 * e4 + dz1 * s4)),
+            self.psi, 0.0, 0.0)
 
     def sample_vector(self, t: float) -> Reference:
         """:meth:`sample` in its vector form, the reference its tests compare with."""
