@@ -288,7 +288,7 @@ class LearnedDisturbance:
         # one flat array reshaped (half the cost of numpy's nested conversion); R.dot is R @ (the
         # same BLAS gemv) without matmul's dispatch
         R = np.array((r00, r01, z0, r10, r11, z1, r20, r21, z2)).reshape(3, 3)
-        wx, wy, wz = R.dot(np.asarray(omega_b, float)).tolist() if omega_b is not None else (0.0, 0.0, 0.0)
+        wx, wy, wz = R.dot(omega_b).tolist() if omega_b is not None else (0.0, 0.0, 0.0)     # any numbers
         zd = (wy * z2 - wz * z1, wz * z0 - wx * z2, wx * z1 - wy * z0)      # z_dot = omega_w x z
         g0, g1, g2 = self._g
         a0 = [u * z0 + g0, u * z1 + g1, u * z2 + g2]                        # eq. acc without f_e

@@ -601,8 +601,8 @@ class ISSGPR:
             ``accepted``: whether the pair was folded in (False without
             ``train``, or for a non-finite pair, counted in ``n_rejected_``).
         """
-        d = self.n_inputs
-        if self.n_outputs != 3 or d < 6 or x.shape != (4 * d + 3,) or x.dtype != np.float64:
+        d = len(self.length_scales)
+        if x.ndim != 1 or x.shape[0] != 4 * d + 3 or x.dtype.char != "d" or self.n_outputs != 3 or d < 6:
             raise ValueError(f"train_chain_pv needs 3 outputs, d >= 6 and x float64 of shape (4 d + 3,); "
                              f"this model has {self.n_outputs} outputs, d = {d}; x {x.dtype} {x.shape}")
         k = _kernels()
