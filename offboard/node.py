@@ -499,27 +499,32 @@ class GroundNode:
         t0 = time.perf_counter()
         t = pose.t_usec
         m = self.mod
-        stale = self.counts["poses"] > 0 and t <= self.last_t_us
+        counts = self.counts
+        n = counts["poses"]                         # before this one
+        last = self.last_t_us
+        stale = n > 0 and t <= last
         if stale:
             # reordered by the link: still answered (the vehicle, not the ground, decides what
             # is newest, and in lockstep it awaits every pose it released), never learned from
-            self.counts["stale_poses"] += 1
-        gap = t - self.last_t_us if self.counts["poses"] and not stale else 0
+            counts["stale_poses"] += 1
+        gap = t - last if n and not stale else 0
         fresh = gap <= self.gap_us and not stale
         if not fresh:
-            self.counts["pose_gaps"] += 1
-            self.counts["pose_gap_max_us"] = max(self.counts["pose_gap_max_us"], gap)
+            counts["pose_gaps"] += 1
+            counts["pose_gap_max_us"] = max(counts["pose_gap_max_us"], gap)
             if gap >= self.report_gap_us:
                 print(f"offboard: no pose for {gap / 1e6:.2f} s before t = {t / 1e6:.2f} s "
                       f"(not learning across the gap)", file=sys.stderr)
         rep = self.ctl.on_pose(pose, fresh)
         if not stale:
             self.last_t_us = t
-        self.counts["poses"] += 1
+        n += 1
+        counts["poses"] = n
         if t >= self.next_hb_us:                    # 1 Hz, paced by the pose clock
             self._send(self._heartbeat(), t)
             self.next_hb_us = (t // 1_000_000 + 1) * 1_000_000
-        if self.counts["poses"] % self.dist_every == 1 or self.dist_every == 1:
+        every = self.dist_every
+        if every == 1 or n % every == 1:
             # the law does not need f_e: it has its own, lower rate (radio budget)
             self._send_packed(self.packer.fl_disturbance(t, rep.f_e.tolist(), rep.f_e_dot.tolist(),
                                                          rep.f_e_ddot.tolist()), t)
@@ -528,7 +533,7 @@ class GroundNode:
         else:
             q_d, omega_d, u_d = rep.attitude
             self._send_packed(self.packer.fl_attitude_target(t, q_d, omega_d, u_d), t)
-        self.counts["replies"] += 1
+        counts["replies"] += 1
         # the reference being tracked, for the log only, on the vehicle's clock
         ref = rep.ref
         p = frames.enu_to_ned(ref.p_w.tolist())
