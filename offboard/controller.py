@@ -22,7 +22,7 @@ import numpy as np
 from configs.schema import Config
 from offboard.cascade import attitude_target
 from offboard.disturbance import make_disturbance_model
-from offboard.feedforward import snap_ff
+from offboard.feedforward import snap_ff_floats
 from offboard.pose_source import Pose
 from offboard.commanded import Commanded
 from offboard.kinds import make_trajectory
@@ -60,6 +60,7 @@ class GroundController:
         self.k4 = c.k4
         self.kp = np.array(c.kp)
         self.kv = np.array(c.kv)
+        self._k1, self._k2 = tuple(self.k1.tolist()), tuple(self.k2.tolist())     # snap_ff_floats' gains
         self.g = c.gravity
         self.cascaded = cfg.controller != "fl"
         if cfg.trajectory.kind == "commanded":      # at the floor's rest height with a landed start
@@ -126,7 +127,8 @@ class GroundController:
         if self.cascaded:
             att = attitude_target(pose.p_w, pose.v_w, ref, self.kp, self.kv, self.g, f_e)
             return Reply(pose.t_usec, None, yaw, f_e, f_e_dot, f_e_ddot, ref, att)
-        s = snap_ff(pose.p_w, pose.v_w, ref, self.k1, self.k2, self.k3, self.k4, f_e, f_e_dot, f_e_ddot)
+        s = np.array(snap_ff_floats(pose.p_w.tolist(), pose.v_w.tolist(), ref.floats(), self._k1, self._k2,
+                                    self.k3, self.k4, f_e.tolist(), f_e_dot.tolist(), f_e_ddot.tolist()))
         return Reply(pose.t_usec, s, yaw, f_e, f_e_dot, f_e_ddot, ref)
 
 

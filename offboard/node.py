@@ -536,9 +536,8 @@ class GroundNode:
         counts["replies"] += 1
         # the reference being tracked, for the log only, on the vehicle's clock
         ref = rep.ref
-        p = frames.enu_to_ned(ref.p_w.tolist())
-        v = frames.enu_to_ned(ref.v_w.tolist())
-        a = frames.enu_to_ned(ref.a_w.tolist())
+        p_w, v_w, a_w, _, _ = ref.floats()
+        p, v, a = frames.enu_to_ned(p_w), frames.enu_to_ned(v_w), frames.enu_to_ned(a_w)
         self._log(t, self.log_packer.position_target_local_ned(
             t // 1000, m.MAV_FRAME_LOCAL_NED, 0b0000_0000_0000_0000, p[0], p[1], p[2], v[0], v[1], v[2],
             a[0], a[1], a[2], frames.yaw_enu_to_ned(ref.psi), -ref.psi_dot))

@@ -54,6 +54,18 @@ class Reference:
         d["p_w"], d["v_w"], d["a_w"], d["j_w"], d["s_w"] = p_w, v_w, a_w, j_w, s_w
         d["psi"], d["psi_dot"], d["psi_ddot"] = psi, psi_dot, psi_ddot
 
+    def floats(self) -> tuple:
+        """``(p_w, v_w, a_w, j_w, s_w)`` as sequences of Python floats, their
+        values: made once per reference from the arrays (``tolist``), or handed
+        over by a kind that computed them as floats (:meth:`Weave.sample`). For
+        the ground's per-pose arithmetic in floats (``feedforward.snap_ff_floats``,
+        the logged reference); read-only."""
+        f = self.__dict__.get("_floats")
+        if f is None:
+            f = self.__dict__["_floats"] = (self.p_w.tolist(), self.v_w.tolist(), self.a_w.tolist(),
+                                            self.j_w.tolist(), self.s_w.tolist())
+        return f
+
 
 @dataclass(frozen=True)
 class Segment:
@@ -257,16 +269,17 @@ class Weave:
         dx3, dy3, dz3 = k30 * c0, k31 * c1, k32 * c2
         dx4, dy4, dz4 = k40 * n0, k41 * n1, k42 * n2
         (cx, cy, cz), (ax, ay, az) = self._c, self._A
-        return Reference(
-            np.array((cx + ax * n0, cy + ay * n1, cz + az * n2)),
-            np.array((dx1 * s1, dy1 * s1, dz1 * s1)),
-            np.array((dx2 * s1_2 + dx1 * s2, dy2 * s1_2 + dy1 * s2, dz2 * s1_2 + dz1 * s2)),
-            np.array((dx3 * s1_3 + 3 * dx2 * s1 * s2 + dx1 * s3, dy3 * s1_3 + 3 * dy2 * s1 * s2 + dy1 * s3,
-                      dz3 * s1_3 + 3 * dz2 * s1 * s2 + dz1 * s3)),
-            np.array((dx4 * s1_4 + 6 * dx3 * s1_2 * s2 + dx2 * e4 + dx1 * s4,
-                      dy4 * s1_4 + 6 * dy3 * s1_2 * s2 + dy2 * e4 + dy1 * s4,
-                      dz4 * s1_4 + 6 * dz3 * s1_2 * s2 + dz2 * e4 + dz1 * s4)),
-            self.psi, 0.0, 0.0)
+        p = (cx + ax * n0, cy + ay * n1, cz + az * n2)
+        v = (dx1 * s1, dy1 * s1, dz1 * s1)
+        a = (dx2 * s1_2 + dx1 * s2, dy2 * s1_2 + dy1 * s2, dz2 * s1_2 + dz1 * s2)
+        j = (dx3 * s1_3 + 3 * dx2 * s1 * s2 + dx1 * s3, dy3 * s1_3 + 3 * dy2 * s1 * s2 + dy1 * s3,
+             dz3 * s1_3 + 3 * dz2 * s1 * s2 + dz1 * s3)
+        q = (dx4 * s1_4 + 6 * dx3 * s1_2 * s2 + dx2 * e4 + dx1 * s4,
+             dy4 * s1_4 + 6 * dy3 * s1_2 * s2 + dy2 * e4 + dy1 * s4,
+             dz4 * s1_4 + 6 * dz3 * s1_2 * s2 + dz2 * e4 + dz1 * s4)
+        ref = Reference(np.array(p), np.array(v), np.array(a), np.array(j), np.array(q), self.psi, 0.0, 0.0)
+        ref.__dict__["_floats"] = (p, v, a, j, q)          # Reference.floats: the floats the arrays hold
+        return ref
 
     def sample_vector(self, t: float) -> Reference:
         """:meth:`sample` in its vector form, the reference its tests compare with."""

@@ -237,6 +237,19 @@ def test_weave_sample_per_axis_is_its_vector_form_bit_for_bit():
         for f in ("p_w", "v_w", "a_w", "j_w", "s_w"):
             assert getattr(a, f).tobytes() == getattr(b, f).tobytes(), (t, f)
         assert (a.psi, a.psi_dot, a.psi_ddot) == (b.psi, b.psi_dot, b.psi_ddot)
+        # the floats it hands over (Reference.floats) are its arrays' values, those b makes from them
+        got, want = a.floats(), b.floats()
+        assert all(type(x) is float for v in got for x in v)
+        assert np.array(got).tobytes() == np.array(want).tobytes() and [list(v) for v in got] == list(want), t
+
+
+def test_reference_floats_are_its_arrays_values_made_once():
+    """``Reference.floats()`` of a reference made from arrays: their ``tolist``,
+    made at the first call and kept (the same object after)."""
+    ref = Reference(np.array([1.0, 2.0, 3.0]), np.zeros(3), np.ones(3), np.arange(3.0), -np.ones(3), 0.5, 0.0, 0.0)
+    f = ref.floats()
+    assert f == ([1.0, 2.0, 3.0], [0.0] * 3, [1.0] * 3, [0.0, 1.0, 2.0], [-1.0] * 3)
+    assert ref.floats() is f
 
 
 def test_ramp_warp_is_a_smooth_start():
