@@ -184,7 +184,7 @@ class LearnedDisturbance:
             self.out = (self.model.predict(np.array(xi))[0], _Z3, _Z3)
             return
         # both halves in one call (ISSGPR.train_chain_pv: update, then chain_pv, as two calls would)
-        x = np.array((pair[0] + pair[1] if pair is not None else self._no_pair) + xi + xd0 + xdd0)
+        x = np.array([*(pair[0] + pair[1] if pair is not None else self._no_pair), *xi, *xd0, *xdd0])
         ok, f, f_dot, f_ddot = self.model.train_chain_pv(x, pair is not None)
         if ok:
             self.trained += 1
@@ -232,11 +232,11 @@ class LearnedDisturbance:
         hist = self.hist
         hist.append((t, p, v, acc, psi))
         # train on the oldest sample at least dT back
-        while len(hist) >= 2 and t - hist[1][0] >= self.dT - 1e-9:
+        reach = self.dT - 1e-9
+        while len(hist) >= 2 and t - hist[1][0] >= reach:
             hist.popleft()
         t0, p0, v0, _, psi0 = hist[0]
-        if t - t0 >= self.dT - 1e-9 and len(hist) >= 2:
-            _, p, v, _, _ = hist[-1]
+        if t - t0 >= reach and len(hist) >= 2:
             # the mean of u z + g over the poses before this one, summed in order (as numpy.mean sums)
             n = len(hist) - 1
             m0, m1, m2 = hist[0][3]
