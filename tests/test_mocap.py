@@ -158,8 +158,16 @@ def _fly(comp, order, lag=0, drop=()):
     ctl = GroundController(cfg)
     pairs = []
     if comp == "issgpr":
-        upd = ctl.disturbance.model.update
-        ctl.disturbance.model.update = lambda xi, y: (pairs.append((xi.copy(), y.copy())), upd(xi, y))[1]
+        # the training pairs as the learner forms them (LearnedDisturbance._pair: both paths, and
+        # observe hands its pair to the model in the same call as the prediction, not by update)
+        make = ctl.disturbance._pair
+
+        def pair(*args):
+            out = make(*args)
+            if out is not None:
+                pairs.append((np.array(out[0]), np.array(out[1])))
+            return out
+        ctl.disturbance._pair = pair
     else:
         obs = ctl.disturbance.est.observe
         ctl.disturbance.est.observe = lambda *a, **k: (pairs.append((a[0], a[4])), obs(*a, **k))[1]
