@@ -54,17 +54,42 @@ class Reference:
         d["p_w"], d["v_w"], d["a_w"], d["j_w"], d["s_w"] = p_w, v_w, a_w, j_w, s_w
         d["psi"], d["psi_dot"], d["psi_ddot"] = psi, psi_dot, psi_ddot
 
+    @classmethod
+    def of_floats(cls, p_w, v_w, a_w, j_w, s_w, psi: float, psi_dot: float, psi_ddot: float) -> "Reference":
+        """A reference from its vectors as tuples of Python floats, by a kind that
+        computes them so (:meth:`Weave.sample`): they are its :meth:`floats`, and
+        each array field is made from them (``np.array``) when first read. The
+        ground's ``fl`` path reads only the floats: five small arrays a pose fewer."""
+        ref = cls.__new__(cls)
+        d = ref.__dict__
+        d["psi"], d["psi_dot"], d["psi_ddot"] = psi, psi_dot, psi_ddot
+        d["_floats"] = (p_w, v_w, a_w, j_w, s_w)
+        return ref
+
+    def __getattr__(self, name: str):
+        # reached only for a name not in the instance's dict: an array field of an of_floats
+        # reference not read yet, made now from its floats and kept
+        i = _ARRAY_FIELDS.get(name)
+        f = self.__dict__.get("_floats")
+        if i is None or f is None:
+            raise AttributeError(f"'{type(self).__name__}' object has no attribute '{name}'")
+        arr = self.__dict__[name] = np.array(f[i])
+        return arr
+
     def floats(self) -> tuple:
         """``(p_w, v_w, a_w, j_w, s_w)`` as sequences of Python floats, their
-        values: made once per reference from the arrays (``tolist``), or handed
-        over by a kind that computed them as floats (:meth:`Weave.sample`). For
-        the ground's per-pose arithmetic in floats (``feedforward.snap_ff_floats``,
-        the logged reference); read-only."""
+        values: made once per reference from the arrays (``tolist``), or those
+        an :meth:`of_floats` reference was made from. For the ground's per-pose
+        arithmetic in floats (``feedforward.snap_ff_floats``, the logged
+        reference); read-only."""
         f = self.__dict__.get("_floats")
         if f is None:
             f = self.__dict__["_floats"] = (self.p_w.tolist(), self.v_w.tolist(), self.a_w.tolist(),
                                             self.j_w.tolist(), self.s_w.tolist())
         return f
+
+
+_ARRAY_FIELDS = {"p_w": 0, "v_w": 1, "a_w": 2, "j_w": 3, "s_w": 4}      # Reference.floats()'s order
 
 
 @dataclass(frozen=True)
@@ -277,9 +302,7 @@ class Weave:
         q = (dx4 * s1_4 + 6 * dx3 * s1_2 * s2 + dx2 * e4 + dx1 * s4,
              dy4 * s1_4 + 6 * dy3 * s1_2 * s2 + dy2 * e4 + dy1 * s4,
              dz4 * s1_4 + 6 * dz3 * s1_2 * s2 + dz2 * e4 + dz1 * s4)
-        ref = Reference(np.array(p), np.array(v), np.array(a), np.array(j), np.array(q), self.psi, 0.0, 0.0)
-        ref.__dict__["_floats"] = (p, v, a, j, q)          # Reference.floats: the floats the arrays hold
-        return ref
+        return Reference.of_floats(p, v, a, j, q, self.psi, 0.0, 0.0)     # its arrays made if read
 
     def sample_vector(self, t: float) -> Reference:
         """:meth:`sample` in its vector form, the reference its tests compare with."""

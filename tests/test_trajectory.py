@@ -483,3 +483,31 @@ def test_the_hand_written_inits_of_the_per_pose_dataclasses_are_the_generated_on
         assert vars(x) == {f.name: v for f, v in zip(fields, values)}
         with pytest.raises(dataclasses.FrozenInstanceError):
             setattr(x, fields[0].name, 1)
+
+
+def test_a_reference_of_floats_makes_its_arrays_when_read():
+    """``Reference.of_floats`` (Weave.sample's): its floats are those given,
+    each array field is ``np.array`` of them, made at the first read and kept;
+    it reads, copies, pickles, replaces and compares as a reference made from
+    arrays, and an unknown attribute is still an AttributeError."""
+    import copy
+    import dataclasses
+    import pickle
+
+    vec = [(1.0, 2.0, 3.0), (0.5, -0.0, 1e-300), (4.0, 5.0, 6.0), (7.0, 8.0, 9.0), (-1.0, -2.0, -3.0)]
+    ref = Reference.of_floats(*vec, 0.25, 0.5, -0.5)
+    assert ref.floats() == tuple(vec)
+    assert "p_w" not in vars(ref)
+    first = ref.v_w
+    assert first.tobytes() == np.array(vec[1]).tobytes() and ref.v_w is first
+    plain = Reference(*(np.array(v) for v in vec), 0.25, 0.5, -0.5)
+    for r in (ref, copy.copy(ref), copy.deepcopy(ref), pickle.loads(pickle.dumps(ref)),
+              dataclasses.replace(ref, psi=0.25)):
+        for f in ("p_w", "v_w", "a_w", "j_w", "s_w"):
+            assert getattr(r, f).tobytes() == getattr(plain, f).tobytes(), f
+        assert (r.psi, r.psi_dot, r.psi_ddot) == (0.25, 0.5, -0.5)
+    assert repr(ref) == repr(plain)
+    assert dataclasses.astuple(ref)[5:] == (0.25, 0.5, -0.5)
+    assert not hasattr(ref, "nope") and not hasattr(plain, "nope")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        ref.p_w = np.zeros(3)
