@@ -608,7 +608,8 @@ class ISSGPR:
         k = _kernels()
         if k is None:
             ok = self._update_one(x[:d], x[d:d + 3]) if train else False
-            return (ok, *self.chain_pv(x[d + 3:2 * d + 3], x[2 * d + 3:3 * d + 3], x[3 * d + 3:], in_place=True))
+            xi, xd, xdd = x[d + 3:2 * d + 3], x[2 * d + 3:3 * d + 3], x[3 * d + 3:]
+            return (ok, *self.chain_pv(xi, xd, xdd, in_place=True))
         out = np.empty((3, 3))
         ok = k["train_chain_pv"](self.Omega_, self._scale, x, train, self.R_, self.b_, self.W_, self._kwork,
                                  self._kcs, out)

@@ -187,7 +187,8 @@ def test_train_chain_pv_is_update_then_chain_pv_bit_for_bit(use, compiled):
                 x[1] = np.nan                   # a non-finite pair: rejected, the prediction still made
             want_x = x.copy()
             ok_b = b.update(want_x[:d], want_x[d:d + 3]) if train else False
-            want = b.chain_pv(want_x[d + 3:2 * d + 3], want_x[2 * d + 3:3 * d + 3], want_x[3 * d + 3:], in_place=True)
+            want = b.chain_pv(want_x[d + 3:2 * d + 3], want_x[2 * d + 3:3 * d + 3], want_x[3 * d + 3:],
+                              in_place=True)
             ok, *got = a.train_chain_pv(x, train)
             assert ok == ok_b == (train and k % 50 != 49)
             for u, v in zip(got, want):

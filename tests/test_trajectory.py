@@ -246,7 +246,8 @@ def test_weave_sample_per_axis_is_its_vector_form_bit_for_bit():
 def test_reference_floats_are_its_arrays_values_made_once():
     """``Reference.floats()`` of a reference made from arrays: their ``tolist``,
     made at the first call and kept (the same object after)."""
-    ref = Reference(np.array([1.0, 2.0, 3.0]), np.zeros(3), np.ones(3), np.arange(3.0), -np.ones(3), 0.5, 0.0, 0.0)
+    ref = Reference(np.array([1.0, 2.0, 3.0]), np.zeros(3), np.ones(3), np.arange(3.0), -np.ones(3),
+                    0.5, 0.0, 0.0)
     f = ref.floats()
     assert f == ([1.0, 2.0, 3.0], [0.0] * 3, [1.0] * 3, [0.0, 1.0, 2.0], [-1.0] * 3)
     assert ref.floats() is f
