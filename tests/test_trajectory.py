@@ -237,6 +237,20 @@ def test_weave_sample_per_axis_is_its_vector_form_bit_for_bit():
         for f in ("p_w", "v_w", "a_w", "j_w", "s_w"):
             assert getattr(a, f).tobytes() == getattr(b, f).tobytes(), (t, f)
         assert (a.psi, a.psi_dot, a.psi_ddot) == (b.psi, b.psi_dot, b.psi_ddot)
+        # the floats it hands over (Reference.floats) are its arrays' values, those b makes from them
+        got, want = a.floats(), b.floats()
+        assert all(type(x) is float for v in got for x in v)
+        assert np.array(got).tobytes() == np.array(want).tobytes() and [list(v) for v in got] == list(want), t
+
+
+def test_reference_floats_are_its_arrays_values_made_once():
+    """``Reference.floats()`` of a reference made from arrays: their ``tolist``,
+    made at the first call and kept (the same object after)."""
+    ref = Reference(np.array([1.0, 2.0, 3.0]), np.zeros(3), np.ones(3), np.arange(3.0), -np.ones(3),
+                    0.5, 0.0, 0.0)
+    f = ref.floats()
+    assert f == ([1.0, 2.0, 3.0], [0.0] * 3, [1.0] * 3, [0.0, 1.0, 2.0], [-1.0] * 3)
+    assert ref.floats() is f
 
 
 def test_ramp_warp_is_a_smooth_start():
@@ -470,3 +484,31 @@ def test_the_hand_written_inits_of_the_per_pose_dataclasses_are_the_generated_on
         assert vars(x) == {f.name: v for f, v in zip(fields, values)}
         with pytest.raises(dataclasses.FrozenInstanceError):
             setattr(x, fields[0].name, 1)
+
+
+def test_a_reference_of_floats_makes_its_arrays_when_read():
+    """``Reference.of_floats`` (Weave.sample's): its floats are those given,
+    each array field is ``np.array`` of them, made at the first read and kept;
+    it reads, copies, pickles, replaces and compares as a reference made from
+    arrays, and an unknown attribute is still an AttributeError."""
+    import copy
+    import dataclasses
+    import pickle
+
+    vec = [(1.0, 2.0, 3.0), (0.5, -0.0, 1e-300), (4.0, 5.0, 6.0), (7.0, 8.0, 9.0), (-1.0, -2.0, -3.0)]
+    ref = Reference.of_floats(*vec, 0.25, 0.5, -0.5)
+    assert ref.floats() == tuple(vec)
+    assert "p_w" not in vars(ref)
+    first = ref.v_w
+    assert first.tobytes() == np.array(vec[1]).tobytes() and ref.v_w is first
+    plain = Reference(*(np.array(v) for v in vec), 0.25, 0.5, -0.5)
+    for r in (ref, copy.copy(ref), copy.deepcopy(ref), pickle.loads(pickle.dumps(ref)),
+              dataclasses.replace(ref, psi=0.25)):
+        for f in ("p_w", "v_w", "a_w", "j_w", "s_w"):
+            assert getattr(r, f).tobytes() == getattr(plain, f).tobytes(), f
+        assert (r.psi, r.psi_dot, r.psi_ddot) == (0.25, 0.5, -0.5)
+    assert repr(ref) == repr(plain)
+    assert dataclasses.astuple(ref)[5:] == (0.25, 0.5, -0.5)
+    assert not hasattr(ref, "nope") and not hasattr(plain, "nope")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        ref.p_w = np.zeros(3)
