@@ -225,7 +225,8 @@ t2 = time.perf_counter()
 issgpr.ISSGPR()                   # the first model loads the kernels: compiles, or reads the cache
 t3 = time.perf_counter()
 info = issgpr.kernel_info()
-info.update(module_s=t1 - t0, import_s=t2 - t1, build_s=t3 - t2)
+from offboard import _issgpr_numba      # numba is imported by now
+info.update(module_s=t1 - t0, import_s=t2 - t1, build_s=t3 - t2, kernels=len(_issgpr_numba.KERNELS))
 print(json.dumps(info))
 """
 
@@ -295,7 +296,7 @@ def main(argv=None) -> int:
                     print(f"   {r['label']}: {r['backend']} ({r.get('reason')})")
                     continue
                 print(f"   {r['label']:<34} import numba {r['import_s']:.2f} s, first model (the kernels) "
-                      f"{r['build_s']:.2f} s, {r['from_cache']} of 3 from the cache "
+                      f"{r['build_s']:.2f} s, {r['from_cache']} of {r.get('kernels', '?')} from the cache "
                       f"(import offboard.issgpr, numpy and scipy: {r['module_s']:.2f} s)")
     return 0
 
