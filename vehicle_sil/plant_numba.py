@@ -212,6 +212,18 @@ def mix(u_cmd, ax, ay, az, wx, wy, wz, mp):
 
 
 @njit(cache=True, nogil=True)
+def rotation_from_quat(qw, qx, qy, qz):
+    """dynamics.rotation_from_quat, compiled: ``R_wb`` (row-major 9-tuple) of
+    the unit quaternion ``q_wb``, the same expressions in the same order."""
+    xx, yy, zz = qx * qx, qy * qy, qz * qz
+    xy, xz, yz = qx * qy, qx * qz, qy * qz
+    wx, wy, wz = qw * qx, qw * qy, qw * qz
+    return (1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
+            2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx),
+            2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy))
+
+
+@njit(cache=True, nogil=True)
 def rotor_step(x, u_cmd, ax, ay, az, fx, fy, fz, mp, params, dt):
     """RotorPlant.step away from the floor, in one call: :func:`mix` at the
     state's ``omega_b``, then :func:`rotor_rk4` with the speed commands and
@@ -223,13 +235,7 @@ def rotor_step(x, u_cmd, ax, ay, az, fx, fy, fz, mp, params, dt):
     f0, f1, f2, f3, c0, c1, c2, c3, sat = mix(u_cmd, ax, ay, az, x[10], x[11], x[12], mp)
     im = params[1]
     y = rotor_rk4(x, (c0, c1, c2, c3, fx * im, fy * im, fz * im), params, dt)
-    qw, qx, qy, qz = y[6], y[7], y[8], y[9]
-    xx, yy, zz = qx * qx, qy * qy, qz * qz
-    xy, xz, yz = qx * qy, qx * qz, qy * qz
-    wx, wy, wz = qw * qx, qw * qy, qw * qz
-    R = (1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy),
-         2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx),
-         2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy))
+    R = rotation_from_quat(y[6], y[7], y[8], y[9])
     w0, w1, w2, w3 = y[13], y[14], y[15], y[16]
     u = params[2] * (w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3) * im
     return y, (f0, f1, f2, f3), (c0, c1, c2, c3), sat, (f0 + f1 + f2 + f3) * im, R, u

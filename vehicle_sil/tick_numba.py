@@ -20,7 +20,7 @@ their sources changed since it was cached.
 from numba import njit
 
 from vehicle_sil.law_numba import fl_step
-from vehicle_sil.plant_numba import rotor_step
+from vehicle_sil.plant_numba import rotation_from_quat, rotor_step
 from vehicle_sil.tick import (C_DT, C_GAIN, C_KC, C_LP, C_MP, C_PARAMS, C_WINDY, ST_HAS_SAT, ST_S_FF, ST_TH,
                               ST_U_SAT, ST_X, ST_YAW_REF)
 from vehicle_sil.wind_numba import dryden_wind_force
@@ -46,13 +46,8 @@ def fl_rotor_tick(st, cst, fans, noise, i, white, j, wst):
     applied (N, world), and rotor_step's (less R_wb')."""
     x = st[ST_X:ST_X + 17]
     # the plant's R_wb (dynamics.rotation_from_quat of x's q_wb)
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    xx, yy, zz = qx * qx, qy * qy, qz * qz
-    xy, xz, yz = qx * qy, qx * qz, qy * qz
-    wx, wy, wz = qw * qx, qw * qy, qw * qz
-    r00, r01, r02 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-    r10, r11, r12 = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-    r20, r21, r22 = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+    R_wb = rotation_from_quat(x[6], x[7], x[8], x[9])
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R_wb
     # sensors.perturb_rotation(R_wb, dx, dy, dz), and the gyro: omega_b plus its noise
     n0, n1, n2, dx, dy, dz = noise[i, 0], noise[i, 1], noise[i, 2], noise[i, 3], noise[i, 4], noise[i, 5]
     R_est = (r00 + r01 * dz - r02 * dy, r01 - r00 * dz + r02 * dx, r02 + r00 * dy - r01 * dx,
@@ -65,7 +60,6 @@ def fl_rotor_tick(st, cst, fans, noise, i, white, j, wst):
     u_cmd, alpha_b, th = fl_step(st[ST_TH], st[ST_TH + 1], st[ST_TH + 2], omega_b, R_est, s_ff_w, yaw_ref,
                                  cst[C_LP:C_LP + 13], st[ST_U_SAT] if has_sat else 0.0, has_sat)
     if cst[C_WINDY] != 0.0:
-        R_wb = (r00, r01, r02, r10, r11, r12, r20, r21, r22)
         f = dryden_wind_force(fans, (x[0], x[1], x[2]), (x[3], x[4], x[5]), R_wb, white, j, wst,
                               cst[C_KC:C_KC + 28])
     else:
