@@ -38,17 +38,7 @@ import traceback
 from pathlib import Path
 
 BACKENDS = ("local", "ray")
-PR_SET_PDEATHSIG = 1
 STDERR_TAIL_LINES = 12
-
-
-def die_with_parent(sig: int = signal.SIGTERM) -> None:
-    """Ask the kernel to send ``sig`` to this process when its parent dies (Linux)."""
-    try:
-        import ctypes
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
-    except (OSError, AttributeError):
-        pass
 
 
 class Stopped(BaseException):
@@ -70,10 +60,13 @@ def _pool_worker_init() -> None:
     # could not be stopped by the SIGINT that closes their logs
     signal.signal(signal.SIGINT, lambda signum, frame: None)
     signal.signal(signal.SIGTERM, _raise_stopped)
-    die_with_parent(signal.SIGTERM)
+    from tools import forkstart
+    try:
+        forkstart.set_death_signal(signal.SIGTERM)
+    except (OSError, AttributeError):      # no prctl (not Linux): the driver stops its workers itself
+        pass
     if os.getppid() == 1:                # the driver died before the line above
         os._exit(143)
-    from tools import forkstart
     forkstart.preload()                  # each flight's processes forked from here (tools/forkstart.py)
 
 

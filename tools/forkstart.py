@@ -66,6 +66,16 @@ def ready() -> bool:
 
 
 _prctl = None
+PR_SET_PDEATHSIG = 1
+
+
+def set_death_signal(sig: int) -> None:
+    """Ask the kernel to send ``sig`` to this process when its parent dies
+    (PR_SET_PDEATHSIG, Linux). Imports nothing once :func:`arm_death_signal`
+    has looked ``prctl`` up; ``OSError`` or ``AttributeError`` where there is none."""
+    if _prctl is None:
+        arm_death_signal()
+    _prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
 
 
 def die_with_parent() -> None:
@@ -81,7 +91,7 @@ def die_with_parent() -> None:
     backstop. The children are in their own process group, so a terminal's Ctrl-C
     still reaches only this front end, which keeps what it inherited."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)
-    _prctl(1, signal.SIGKILL, 0, 0, 0)
+    set_death_signal(signal.SIGKILL)
 
 
 def arm_death_signal():
