@@ -335,13 +335,18 @@ class VehicleNode:
         """Hand a message to the downlink at the current vehicle time."""
         self._send_down_packed(md.pack(msg, self.mav))
 
-    def _send_down_packed(self, buf: bytes) -> None:
-        """Hand a packet (packed with ``self.mav``) to the downlink at the current vehicle time."""
+    def _send_down_packed(self, buf: bytes) -> list[tuple[int, bytes]]:
+        """Hand a packet (packed with ``self.mav``) to the downlink at the current
+        vehicle time: logged, then each copy the link makes (arrival time, bytes
+        as received) put on the line, keyed by when it goes to the socket
+        (:meth:`_early_downlink_end`). Returns the copies."""
         t = self.t_us
         self._log(t, buf)
         early = self.down_early_end
-        for t_arr, b in self.downlink.transmit_packet(t, buf):
+        copies = self.downlink.transmit_packet(t, buf)
+        for t_arr, b in copies:
             self.down_line.push(t if t_arr < early else t_arr, b)
+        return copies
 
     def _send_gcs(self, msg) -> None:
         if self.gcs_sock is not None:
@@ -697,13 +702,8 @@ class VehicleNode:
             t_us, m.MAV_FRAME_LOCAL_NED, m.MAV_FRAME_LOCAL_NED, p_ned[0], p_ned[1], p_ned[2],
             q_ned, v_ned[0], v_ned[1], v_ned[2], w_frd[0], w_frd[1], w_frd[2],
             self.pose_cov, self.vel_cov, 0, m.MAV_ESTIMATOR_TYPE_MOCAP, 100)
-        self._log(t_us, buf)
-        arrivals = []
-        early = self.down_early_end
-        for t_arr, b in self.downlink.transmit_packet(t_us, buf):
-            self.down_line.push(t_us if t_arr < early else t_arr, b)
-            if b == buf:
-                arrivals.append(t_arr)     # a corrupted copy is refused by the ground: no answer
+        # a corrupted copy is refused by the ground: no answer
+        arrivals = [t_arr for t_arr, b in self._send_down_packed(buf) if b == buf]
         self.c.poses_sent += 1
         if arrivals and self.clock == "lockstep" and not self.ground_lost and not self.replaying:
             t_r = min(arrivals)
